@@ -1,0 +1,152 @@
+"""The run configuration: an immutable dataclass registered as a pytree.
+
+Loop sizes and switches are static fields; scalar hyperparameters (learning rates, gamma, sigma,
+RBF width) are pytree leaves, so a sweep over them can be one more `vmap`.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import field
+from typing import Optional
+
+import jax
+
+from jaxmvd.estimators import ESTIMATORS, check_kind
+
+STATIC = {"static": True}
+SIGMA_SCHEDULES = ("std", "variance")
+# The weights of one run are two float32 tensors of rbf_per_dim ** obs_dim entries.
+MAX_WEIGHT_BYTES = 8 * 2**30
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """Hyperparameters of one experiment cell; defaults follow the paper's Table 1 and Algorithms.
+
+    env: an `envs.make` name. estimator: one of `jaxmvd.estimators.ESTIMATORS`.
+    num_seeds x num_repeats independent runs (keys: `fold_in(fold_in(key, seed), repeat)`).
+    epochs: training episodes. episode_length: None = the env's registered time limit.
+    max_grad_norm: None, or clip each actor and critic update to this global norm (optax).
+    sigma_init, sigma_final: the policy's standard deviation at the first and last epoch;
+      sigma_schedule "std" anneals sigma linearly per epoch, "variance" anneals sigma^2 linearly.
+    rbf_per_dim, rbf_width: RBF centres per observation dimension and kernel width sigma_r.
+    mvd_constant: multiply the MVD update by c = 1/(sqrt(2 pi) sigma), as the paper writes
+      (True), or leave it out as the authors' code does (False: an actor step larger by 1/c).
+    bootstrap_on_truncation: use V(s') when the time limit ends an episode (True), or take it as
+      0 as the authors' code does (False). A true termination always takes V(s') = 0.
+    critic_first: the MVD and pathwise branch values Q(s, a+-) use the critic already updated by
+      this step's TD error (the authors' code) rather than the one before it (Algorithm 2's
+      order). SF's TD error uses the critic before the update either way.
+    grad_variance_samples: estimates of dJ/dmu drawn at each epoch's first state for the
+      variance probe (the paper's Figures 2 and 4).
+    """
+
+    env: str = field(default="pendulum", metadata=STATIC)
+    estimator: str = field(default="mvd", metadata=STATIC)
+    num_seeds: int = field(default=10, metadata=STATIC)
+    num_repeats: int = field(default=3, metadata=STATIC)
+    epochs: int = field(default=500, metadata=STATIC)
+    episode_length: Optional[int] = field(default=None, metadata=STATIC)
+    gamma: float = 0.99
+    actor_lr: float = 1e-4
+    critic_lr: float = 5e-3
+    max_grad_norm: Optional[float] = field(default=None, metadata=STATIC)
+    sigma_init: float = 0.5
+    sigma_final: float = 0.1
+    sigma_schedule: str = field(default="std", metadata=STATIC)
+    rbf_per_dim: int = field(default=15, metadata=STATIC)
+    rbf_width: float = 0.1
+    mvd_constant: bool = field(default=True, metadata=STATIC)
+    bootstrap_on_truncation: bool = field(default=True, metadata=STATIC)
+    critic_first: bool = field(default=False, metadata=STATIC)
+    grad_variance_samples: int = field(default=10, metadata=STATIC)
+
+    @classmethod
+    def paper(cls, env: str = "pendulum", estimator: str = "mvd", **overrides) -> "Config":
+        """The settings that reproduce the paper's Table 2 (10 seeds x 3 repeats x 500 epochs).
+
+        Where Table 1 is ambiguous or contradicted by the authors' code, the code wins, because
+        the code produced the table:
+        - env "pendulum" means gym's Pendulum-v0, the paper's (gym 0.17): "pendulum-v0".
+        - sigma_schedule "std": the code anneals the standard deviation 0.5 -> 0.1 (Table 1 says
+          sigma^2).
+        - max_grad_norm None: Table 1 lists 0.5, but the code clips nothing, and clipping each
+          update to norm 0.5 stops both estimators from learning (REFERENCE.md).
+        - mvd_constant False: the code leaves out c = 1/(sqrt(2 pi) sigma).
+        - bootstrap_on_truncation False: the code takes V(s') = 0 at the time limit.
+        - critic_first True: the code updates the critic before the actor.
+        - episode_length None: gym's registered limits, 200 (Pendulum) and 999 (MountainCar);
+          a return near 90 on MountainCar needs the 999-step limit.
+        """
+        if env in ("pendulum", "Pendulum-v1"):
+            env = "pendulum-v0"
+        base = dict(env=env, estimator=estimator, sigma_schedule="std", max_grad_norm=None,
+                    mvd_constant=False, bootstrap_on_truncation=False, critic_first=True)
+        base.update(overrides)
+        return cls(**base)
+
+    def replace(self, **changes) -> "Config":
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def num_runs(self) -> int:
+        return self.num_seeds * self.num_repeats
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad value; cheap, runs before anything is compiled."""
+        import envs  # the registry of names
+
+        if self.env not in envs.NAMES:
+            raise ValueError(f"unknown env {self.env!r}; allowed: {', '.join(envs.NAMES)}")
+        check_kind(self.estimator)
+        for name in ("num_seeds", "num_repeats", "epochs", "rbf_per_dim"):
+            _check_int(name, getattr(self, name), 1)
+        _check_int("grad_variance_samples", self.grad_variance_samples, 2)
+        if self.episode_length is not None:
+            _check_int("episode_length", self.episode_length, 1)
+        for name in ("actor_lr", "critic_lr"):
+            _check_real(name, getattr(self, name), lo=0.0, lo_open=False)
+        _check_real("gamma", self.gamma, lo=0.0, hi=1.0, lo_open=False)
+        for name in ("sigma_init", "sigma_final", "rbf_width"):
+            _check_real(name, getattr(self, name), lo=0.0)
+        if self.max_grad_norm is not None:
+            _check_real("max_grad_norm", self.max_grad_norm, lo=0.0)
+        if self.sigma_schedule not in SIGMA_SCHEDULES:
+            raise ValueError(f"sigma_schedule={self.sigma_schedule!r}; allowed: "
+                             f"{', '.join(SIGMA_SCHEDULES)}")
+        for name in ("mvd_constant", "bootstrap_on_truncation", "critic_first"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}={getattr(self, name)!r} must be True or False")
+
+
+def _check_int(name, value, lo):
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+        raise ValueError(f"{name}={value!r} must be an integer >= {lo}")
+
+
+def _check_real(name, value, lo=None, hi=None, lo_open=True):
+    if isinstance(value, jax.core.Tracer):
+        return
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}={value!r} must be a number") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{name}={value!r} must be finite")
+    if lo is not None and (x <= lo if lo_open else x < lo):
+        raise ValueError(f"{name}={value!r} must be {'>' if lo_open else '>='} {lo}")
+    if hi is not None and x > hi:
+        raise ValueError(f"{name}={value!r} must be <= {hi}")
+
+
+jax.tree_util.register_dataclass(
+    Config,
+    data_fields=[f.name for f in dataclasses.fields(Config) if not f.metadata.get("static")],
+    meta_fields=[f.name for f in dataclasses.fields(Config) if f.metadata.get("static")],
+)
+
+__all__ = ["Config", "ESTIMATORS", "SIGMA_SCHEDULES", "MAX_WEIGHT_BYTES"]

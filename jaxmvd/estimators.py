@@ -1,0 +1,76 @@
+"""Unbiased one-sample estimators of the Gaussian policy-mean gradient d/dmu E_{a~N(mu, sigma^2)}[Q(a)].
+
+These are the only place where AC-SF and AC-MVD differ (the paper's Sections 2.2, 4 and 5.2):
+
+- score function (Algorithm 1, Eq. 2):  (Q(a) - b) (a - mu) / sigma^2,  a = mu + sigma eps.
+  With the baseline b = V(s) this is the TD-error form of Algorithm 1; b = 0 is "sf-nobaseline".
+- measure-valued derivative (Algorithm 2, Section 5.2): c (Q(a+) - Q(a-)), c = 1 / (sqrt(2 pi) sigma),
+  a+ = mu + sigma W, a- = mu - sigma W', W, W' ~ Weibull(shape 2, scale sqrt(2)). The "common random
+  number" coupling takes W' = W ("mvd"); "mvd-uncoupled" draws them independently.
+- pathwise (reparameterisation): dQ/da at a = mu + sigma eps, through a differentiable environment.
+
+`gaussian_mean_grad` composes the pieces below; the trainer uses the same pieces, so the estimator
+that is tested in isolation is the one that trains.
+"""
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+
+ESTIMATORS = ("sf", "sf-nobaseline", "mvd", "mvd-uncoupled", "pathwise")
+MVD_KINDS = ("mvd", "mvd-uncoupled")
+SF_KINDS = ("sf", "sf-nobaseline")
+
+
+def check_kind(kind: str) -> None:
+    if kind not in ESTIMATORS:
+        raise ValueError(f"unknown estimator {kind!r}; allowed: {', '.join(ESTIMATORS)}")
+
+
+def mvd_constant(sigma):
+    """c = 1 / (sqrt(2 pi) sigma), the MVD triple's constant for the Gaussian mean."""
+    return 1.0 / (math.sqrt(2.0 * math.pi) * sigma)
+
+
+def gaussian_action(mu, sigma, key):
+    """a = mu + sigma eps, eps ~ N(0, 1)."""
+    return mu + sigma * jax.random.normal(key, jnp.shape(mu))
+
+
+def mvd_actions(mu, sigma, key, coupled: bool = True):
+    """(a+, a-) = (mu + sigma W, mu - sigma W'), W ~ Weibull(2, sqrt(2)); W' = W when coupled."""
+    shape = (1,) if coupled else (2,)
+    w = jax.random.weibull_min(key, scale=math.sqrt(2.0), concentration=2.0, shape=shape)
+    w = jnp.broadcast_to(w, (2,))
+    return jnp.stack([mu + sigma * w[0], mu - sigma * w[1]])
+
+
+def score_function(q, a, mu, sigma, baseline=0.0):
+    """(Q(a) - b) (a - mu) / sigma^2: the SF estimate of Algorithm 1's actor update."""
+    return (q - baseline) * (a - mu) / sigma**2
+
+
+def measure_valued(q_plus, q_minus, sigma):
+    """c (Q+ - Q-): the MVD estimate of Algorithm 2's actor update."""
+    return mvd_constant(sigma) * (q_plus - q_minus)
+
+
+def gaussian_mean_grad(kind: str, f, mu, sigma, key, baseline=0.0):
+    """One unbiased sample of d/dmu E_{a ~ N(mu, sigma^2)}[f(a)] for scalar mu and jittable scalar f.
+
+    `baseline` is subtracted from f by "sf" only (any constant keeps it unbiased); "sf-nobaseline"
+    ignores it, and the other kinds do not need one.
+    """
+    check_kind(kind)
+    if kind in SF_KINDS:
+        a = gaussian_action(mu, sigma, key)
+        b = baseline if kind == "sf" else 0.0
+        return score_function(f(a), a, mu, sigma, b)
+    if kind in MVD_KINDS:
+        a_pm = mvd_actions(mu, sigma, key, coupled=(kind == "mvd"))
+        q_pm = jax.vmap(f)(a_pm)
+        return measure_valued(q_pm[0], q_pm[1], sigma)
+    a = gaussian_action(mu, sigma, key)
+    return jax.grad(f)(a)

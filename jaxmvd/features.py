@@ -1,0 +1,84 @@
+"""Radial-basis features (the paper's Appendix A), factorised over state dimensions.
+
+The observation is scaled to z in [-1, 1]^d by the observation bounds, the centres are the full
+grid linspace(-1, 1, n)^d, and each feature is the normalised Gaussian kernel
+
+    phi_i(s) = exp(-||z - c_i||^2 / (2 sigma_r^2)) / (sigma_r sqrt(2 pi)).
+
+Because ||z - c||^2 is a sum over dimensions, phi(s) is a scaled Kronecker product of d vectors of
+length n, the per-dimension factors g_k(z_k) = exp(-(z_k - linspace(-1, 1, n))^2 / (2 sigma_r^2)):
+
+    phi(s) = kappa * g_1 (x) g_2 (x) ... (x) g_d,   kappa = 1 / (sigma_r sqrt(2 pi)).
+
+A linear function w . phi(s) is then a contraction of the weight tensor of shape (n,) * d with
+the d factors, and the rank-one update w += alpha phi(s) an outer product: the n^d-vector phi is
+never built by evaluating n^d exponentials. `dense` is the direct formula, for tests.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class RBF:
+    low: np.ndarray          # observation lower bounds, shape (d,)
+    high: np.ndarray         # observation upper bounds, shape (d,)
+    per_dim: int             # n centres per dimension
+    width: float             # sigma_r (may be a traced scalar inside the trainer)
+
+    @property
+    def dim(self) -> int:
+        return len(self.low)
+
+    @property
+    def num_features(self) -> int:
+        return self.per_dim ** self.dim
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """The weight tensor's shape, (n,) * d."""
+        return (self.per_dim,) * self.dim
+
+    @property
+    def kappa(self):
+        return 1.0 / (self.width * math.sqrt(2.0 * math.pi))
+
+    def scale(self, obs):
+        low, high = jnp.asarray(self.low, jnp.float32), jnp.asarray(self.high, jnp.float32)
+        return 2.0 * (obs - low) / (high - low) - 1.0
+
+    def factors(self, obs):
+        """The per-dimension Gaussian factors g_k, shape (d, n)."""
+        centres = jnp.linspace(-1.0, 1.0, self.per_dim, dtype=jnp.float32)
+        z = self.scale(obs)
+        return jnp.exp(-((z[:, None] - centres[None, :]) ** 2) / (2.0 * self.width**2))
+
+    def dot(self, w, g):
+        """w . phi(s) for phi given by its factors g: contract the last axis first."""
+        out = w
+        for k in reversed(range(self.dim)):
+            out = out @ g[k]
+        return self.kappa * out
+
+    def outer(self, g):
+        """phi(s) as a tensor of shape (n,) * d, from its factors."""
+        out = g[0]
+        for k in range(1, self.dim):
+            out = out[..., None] * g[k]
+        return self.kappa * out
+
+    def kernel(self, g1, g2):
+        """phi(s1) . phi(s2) = kappa^2 prod_k g1_k . g2_k (n d multiply-adds, not n^d)."""
+        return self.kappa**2 * jnp.prod(jnp.sum(g1 * g2, axis=-1))
+
+    def dense(self, obs):
+        """phi(s) by the direct formula, shape (n^d,): the reference the factorisation must match."""
+        centres_1d = np.linspace(-1.0, 1.0, self.per_dim)
+        grid = np.stack(np.meshgrid(*([centres_1d] * self.dim), indexing="ij"), -1)
+        centres = jnp.asarray(grid.reshape(-1, self.dim), jnp.float32)
+        sq = jnp.sum((self.scale(obs)[None, :] - centres) ** 2, axis=-1)
+        return self.kappa * jnp.exp(-sq / (2.0 * self.width**2))
