@@ -34,16 +34,25 @@ def mvd_constant(sigma):
     return 1.0 / (math.sqrt(2.0 * math.pi) * sigma)
 
 
-def gaussian_action(mu, sigma, key):
-    """a = mu + sigma eps, eps ~ N(0, 1)."""
-    return mu + sigma * jax.random.normal(key, jnp.shape(mu))
+def normal_noise(key):
+    """eps ~ N(0, 1): a = mu + sigma eps is a draw from the policy."""
+    return jax.random.normal(key, ())
 
 
-def mvd_actions(mu, sigma, key, coupled: bool = True):
-    """(a+, a-) = (mu + sigma W, mu - sigma W'), W ~ Weibull(2, sqrt(2)); W' = W when coupled."""
-    shape = (1,) if coupled else (2,)
-    w = jax.random.weibull_min(key, scale=math.sqrt(2.0), concentration=2.0, shape=shape)
-    w = jnp.broadcast_to(w, (2,))
+def weibull_noise(key, coupled: bool = True):
+    """(W, W'), W ~ Weibull(shape 2, scale sqrt(2)); W' = W (common random number) when coupled."""
+    w = jax.random.weibull_min(key, scale=math.sqrt(2.0), concentration=2.0,
+                               shape=(1,) if coupled else (2,))
+    return jnp.broadcast_to(w, (2,))
+
+
+def gaussian_action(mu, sigma, eps):
+    """a = mu + sigma eps."""
+    return mu + sigma * eps
+
+
+def mvd_actions(mu, sigma, w):
+    """(a+, a-) = (mu + sigma W, mu - sigma W') for w = (W, W') from `weibull_noise`."""
     return jnp.stack([mu + sigma * w[0], mu - sigma * w[1]])
 
 
@@ -64,13 +73,11 @@ def gaussian_mean_grad(kind: str, f, mu, sigma, key, baseline=0.0):
     ignores it, and the other kinds do not need one.
     """
     check_kind(kind)
-    if kind in SF_KINDS:
-        a = gaussian_action(mu, sigma, key)
-        b = baseline if kind == "sf" else 0.0
-        return score_function(f(a), a, mu, sigma, b)
     if kind in MVD_KINDS:
-        a_pm = mvd_actions(mu, sigma, key, coupled=(kind == "mvd"))
+        a_pm = mvd_actions(mu, sigma, weibull_noise(key, coupled=(kind == "mvd")))
         q_pm = jax.vmap(f)(a_pm)
         return measure_valued(q_pm[0], q_pm[1], sigma)
-    a = gaussian_action(mu, sigma, key)
+    a = gaussian_action(mu, sigma, normal_noise(key))
+    if kind in SF_KINDS:
+        return score_function(f(a), a, mu, sigma, baseline if kind == "sf" else 0.0)
     return jax.grad(f)(a)

@@ -13,6 +13,10 @@ length n, the per-dimension factors g_k(z_k) = exp(-(z_k - linspace(-1, 1, n))^2
 A linear function w . phi(s) is then a contraction of the weight tensor of shape (n,) * d with
 the d factors, and the rank-one update w += alpha phi(s) an outer product: the n^d-vector phi is
 never built by evaluating n^d exponentials. `dense` is the direct formula, for tests.
+
+`lane` pads the last axis of the weight tensor (and the factors) with zeros up to a multiple of
+`lane` entries, so that the innermost loops run on whole SIMD vectors (15 -> 16 halves the time of
+a contraction on AVX-512 CPUs). The padded weights stay exactly zero: their factor entries are 0.
 """
 from __future__ import annotations
 
@@ -29,6 +33,7 @@ class RBF:
     high: np.ndarray         # observation upper bounds, shape (d,)
     per_dim: int             # n centres per dimension
     width: float             # sigma_r (may be a traced scalar inside the trainer)
+    lane: int = 1            # pad the last axis to a multiple of this
 
     @property
     def dim(self) -> int:
@@ -39,9 +44,18 @@ class RBF:
         return self.per_dim ** self.dim
 
     @property
+    def padded(self) -> int:
+        """m: the last axis' length, n rounded up to a multiple of `lane`."""
+        return -(-self.per_dim // self.lane) * self.lane
+
+    @property
     def shape(self) -> tuple[int, ...]:
-        """The weight tensor's shape, (n,) * d."""
-        return (self.per_dim,) * self.dim
+        """The weight tensor's shape, (n,) * (d - 1) + (m,)."""
+        return (self.per_dim,) * (self.dim - 1) + (self.padded,)
+
+    def unpad(self, w):
+        """Weights of shape (..., *self.shape) -> (..., n ** d), dropping the zero padding."""
+        return w[..., : self.per_dim].reshape(w.shape[: w.ndim - self.dim] + (-1,))
 
     @property
     def kappa(self):
@@ -52,28 +66,40 @@ class RBF:
         return 2.0 * (obs - low) / (high - low) - 1.0
 
     def factors(self, obs):
-        """The per-dimension Gaussian factors g_k, shape (d, n)."""
+        """The per-dimension Gaussian factors g_k, shape (d, m) (zero beyond the n-th entry)."""
         centres = jnp.linspace(-1.0, 1.0, self.per_dim, dtype=jnp.float32)
         z = self.scale(obs)
-        return jnp.exp(-((z[:, None] - centres[None, :]) ** 2) / (2.0 * self.width**2))
+        g = jnp.exp(-((z[:, None] - centres[None, :]) ** 2) / (2.0 * self.width**2))
+        return jnp.pad(g, ((0, 0), (0, self.padded - self.per_dim)))
 
     def dot(self, w, g):
         """w . phi(s) for phi given by its factors g: contract the last axis first."""
-        out = w
-        for k in reversed(range(self.dim)):
-            out = out @ g[k]
+        out = w @ g[-1]
+        for k in reversed(range(self.dim - 1)):
+            out = out @ g[k, : self.per_dim]
+        return self.kappa * out
+
+    def dot_many(self, w, gs):
+        """(w . phi(s_1), ..., w . phi(s_k)) for factors gs of shape (k, d, m), in one pass over w."""
+        out = jnp.einsum("...m,km->...k", w, gs[:, -1])
+        for k in reversed(range(self.dim - 1)):
+            out = jnp.einsum("...ak,ka->...k", out, gs[:, k, : self.per_dim])
         return self.kappa * out
 
     def outer(self, g):
-        """phi(s) as a tensor of shape (n,) * d, from its factors."""
-        out = g[0]
+        """phi(s) as a tensor of self.shape, from its factors."""
+        out = g[0, : self.per_dim]
         for k in range(1, self.dim):
-            out = out[..., None] * g[k]
+            out = out[..., None] * (g[k] if k == self.dim - 1 else g[k, : self.per_dim])
         return self.kappa * out
 
     def kernel(self, g1, g2):
         """phi(s1) . phi(s2) = kappa^2 prod_k g1_k . g2_k (n d multiply-adds, not n^d)."""
         return self.kappa**2 * jnp.prod(jnp.sum(g1 * g2, axis=-1))
+
+    def norm(self, g):
+        """||phi(s)||, from the factors."""
+        return jnp.sqrt(self.kernel(g, g))
 
     def dense(self, obs):
         """phi(s) by the direct formula, shape (n^d,): the reference the factorisation must match."""

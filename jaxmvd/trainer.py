@@ -20,12 +20,15 @@ from typing import Any, Callable, Optional
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from jaxmvd import estimators as est
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
 from jaxmvd.features import RBF
 from jaxmvd.stats import per_unit, t_ci95
+
+# The weight tensors' last axis is zero-padded to a multiple of LANE floats (see features.py).
+LANE = 8
 
 
 # ----------------------------------------------------------------------------------------------
@@ -128,12 +131,18 @@ def _sigma(cfg: Config, epoch):
     return jnp.sqrt(cfg.sigma_init**2 + (cfg.sigma_final**2 - cfg.sigma_init**2) * frac)
 
 
-def _ascend(params, direction, lr, max_grad_norm):
-    """params + lr * direction, through optax (SGD, optionally clipped to a global norm)."""
-    parts = [] if max_grad_norm is None else [optax.clip_by_global_norm(max_grad_norm)]
-    opt = optax.chain(*parts, optax.sgd(lr))
-    updates, _ = opt.update(-direction, opt.init(params), params)
-    return optax.apply_updates(params, updates)
+def _step_size(lr, signal, phi_norm, max_grad_norm):
+    """The coefficient c of the SGD ascent step w <- w + c phi(s) for the gradient signal phi(s).
+
+    Every update here is rank one, so optax's `clip_by_global_norm(max_grad_norm)` followed by
+    `sgd(lr)` reduces to this closed form: the gradient's norm is |signal| ||phi(s)||, and
+    ||phi(s)|| comes from the factors (a test checks it against optax on the dense gradient).
+    """
+    if max_grad_norm is None:
+        return lr * signal
+    norm = jnp.abs(signal) * phi_norm
+    return lr * jnp.where(norm < max_grad_norm, signal,
+                          signal * max_grad_norm / jnp.maximum(norm, 1e-30))
 
 
 def _root_key(key):
@@ -154,7 +163,7 @@ class _Run:
         self.low, self.high, self.length = _env_spec(env, cfg)
 
     def rbf(self, cfg):
-        return RBF(self.low, self.high, cfg.rbf_per_dim, cfg.rbf_width)
+        return RBF(self.low, self.high, cfg.rbf_per_dim, cfg.rbf_width, lane=LANE)
 
     def continuation(self, cfg, done, t):
         """1 where V(s') bootstraps: 0 at a true termination, and at the time limit unless
@@ -164,65 +173,92 @@ class _Run:
             keep = keep * (t < self.length - 1)
         return keep
 
-    def q_hat(self, cfg, rbf, eta, state, t):
-        """a -> (Q(s_t, a) = r + gamma V_eta(s'), next State): one env step plus bootstrap."""
-        def q(a):
-            nxt = self.env.step(state, jnp.reshape(a, (1,)))
-            v_next = rbf.dot(eta, rbf.factors(nxt.obs))
-            return nxt.reward + cfg.gamma * self.continuation(cfg, nxt.done, t) * v_next, nxt
-        return q
-
     def actor_scale(self, cfg, sigma):
         """1, or 1/c for MVD when mvd_constant=False (the authors' code omits c)."""
         if cfg.estimator in est.MVD_KINDS and not cfg.mvd_constant:
             return 1.0 / est.mvd_constant(sigma)
         return 1.0
 
-    def step(self, cfg, rbf, sigma, key, carry, t):
-        """One time step of Algorithm 1 (sf*) or Algorithm 2 (mvd*), or the pathwise variant."""
-        theta, eta, state, g, alive, ret = carry
-        k_act, k_mvd = jax.random.split(jax.random.fold_in(key, t))
+    def q_hat(self, cfg, rbf, eta, state, g, t, critic_step=0.0):
+        """a -> Q(s_t, a) = r + gamma V(s'): one env step from `state` plus bootstrap, with V under
+        the critic after a step of coefficient `critic_step` on phi(s_t) (g: s_t's factors)."""
+        def q(a):
+            nxt = self.env.step(state, jnp.reshape(a, (1,)))
+            g_next = rbf.factors(nxt.obs)
+            v_next = rbf.dot(eta, g_next) + critic_step * rbf.kernel(g, g_next)
+            return nxt.reward + cfg.gamma * self.continuation(cfg, nxt.done, t) * v_next
+        return q
+
+    def step(self, cfg, rbf, sigma, carry, xs):
+        """One time step of Algorithm 1 (sf*) or Algorithm 2 (mvd*), or the pathwise variant.
+
+        Carried: theta, eta, the State s_t, its RBF factors g and v = V_eta(s_t). Both updates
+        are rank one, w <- w + c phi(s_t), so a value under the updated weights is the old value
+        plus c phi(s_t) . phi(x), a product of d short dot products (`rbf.kernel`). The executed
+        action and the MVD's a+ and a- are one vmapped env.step from s_t, and their next states
+        are valued in one pass over the critic.
+        """
+        theta, eta, state, g, v, alive, ret = carry
+        t, eps, w = xs                          # the step's random numbers, drawn up front
+        kind = cfg.estimator
         mu = rbf.dot(theta, g)
-        v = rbf.dot(eta, g)
+        phi = rbf.outer(g)                      # grad_theta g(s_t) = grad_eta V(s_t) = phi(s_t)
+        phi_norm = rbf.norm(g)
 
-        # Sample action a_t from pi, execute it in env, observe s_{t+1}, r_{t+1}.
-        a = est.gaussian_action(mu, sigma, k_act)
-        q_old = self.q_hat(cfg, rbf, eta, state, t)
-        q, nxt = q_old(a)                       # Q(s_t, a_t) = r_{t+1} + gamma V(s_{t+1})
-        delta = q - v                           # TD error
+        # Sample action a_t from pi; for MVD also compute a+, a- with a common random number.
+        a = est.gaussian_action(mu, sigma, eps)
+        actions = a[None]
+        if kind in est.MVD_KINDS:
+            actions = jnp.concatenate([actions, est.mvd_actions(mu, sigma, w)])
+        # Execute them in env from s_t: observe s_{t+1}, r_{t+1} (and s+-, r+-).
+        nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions[:, None])
+        g_next = jax.vmap(rbf.factors)(nxt.obs)
+        v_next = rbf.dot_many(eta, g_next)      # V(s_{t+1}) (and V(s+-)) under the old critic
+        keep = self.continuation(cfg, nxt.done, t)
+        q = nxt.reward + cfg.gamma * keep * v_next   # Q(s_t, a) = r + gamma V(s')
+        delta = q[0] - v                        # TD error
 
-        # Critic update: eta <- eta + eps delta grad_eta V(s_t),  grad_eta V(s_t) = phi(s_t).
-        phi = rbf.outer(g)
-        eta_next = _ascend(eta, alive * delta * phi, cfg.critic_lr, cfg.max_grad_norm)
+        # Critic update: eta <- eta + eps delta grad_eta V(s_t).
+        c_eta = _step_size(cfg.critic_lr, alive * delta, phi_norm, cfg.max_grad_norm)
+        eta = eta + c_eta * phi
+        k_next = jax.vmap(rbf.kernel, in_axes=(None, 0))(g, g_next)   # phi(s_t) . phi(s')
 
         # Actor update: theta <- theta + eps [d/dmu Q-estimate] grad_theta g(s_t, theta).
-        kind = cfg.estimator
+        branch_step = c_eta if cfg.critic_first else 0.0
         if kind in est.SF_KINDS:                # Algorithm 1: (Q - V(s)) (a - mu) / sigma^2
-            signal = est.score_function(q, a, mu, sigma, v if kind == "sf" else 0.0)
-        else:
-            q_branch = self.q_hat(cfg, rbf, eta_next if cfg.critic_first else eta, state, t)
-            if kind in est.MVD_KINDS:           # Algorithm 2
-                # Compute a+, a- with a common random number; observe s+-, r+- from s_t.
-                a_pm = est.mvd_actions(mu, sigma, k_mvd, coupled=(kind == "mvd"))
-                q_pm, _ = jax.vmap(q_branch)(a_pm)  # Q^+-(s_t, a+-) = r+- + gamma V(s+-)
-                signal = est.measure_valued(q_pm[0], q_pm[1], sigma)  # c (Q+ - Q-)
-            else:                               # pathwise: dQ/da at a_t
-                signal = jax.grad(lambda x: q_branch(x)[0])(a)
+            signal = est.score_function(q[0], a, mu, sigma, v if kind == "sf" else 0.0)
+        elif kind in est.MVD_KINDS:             # Algorithm 2: c (Q+ - Q-)
+            q_pm = q[1:] + cfg.gamma * keep[1:] * branch_step * k_next[1:]
+            signal = est.measure_valued(q_pm[0], q_pm[1], sigma)
+        else:                                   # pathwise: dQ/da at a_t
+            q_a = self.q_hat(cfg, rbf, eta - c_eta * phi, state, g, t, branch_step)
+            signal = jax.grad(q_a)(a)
         signal = signal * self.actor_scale(cfg, sigma)
-        theta_next = _ascend(theta, alive * signal * phi, cfg.actor_lr, cfg.max_grad_norm)
+        theta = theta + _step_size(cfg.actor_lr, alive * signal, phi_norm, cfg.max_grad_norm) * phi
 
+        nxt = jax.tree.map(lambda x: x[0], nxt)
+        v = v_next[0] + c_eta * k_next[0]       # V(s_{t+1}) under the updated critic
         ret = ret + alive * nxt.reward
         alive = alive * (1.0 - nxt.done)        # a terminated episode stops learning
-        return (theta_next, eta_next, nxt, rbf.factors(nxt.obs), alive, ret), None
+        return (theta, eta, nxt, g_next[0], v, alive, ret), None
+
+    def step_noise(self, cfg, key):
+        """Per step t: (t, eps_t, W_t) from fold_in(key, t), drawn for the whole episode at once."""
+        t = jnp.arange(self.length)
+        k_act, k_mvd = jnp.moveaxis(jax.vmap(lambda i: jax.random.split(
+            jax.random.fold_in(key, i)))(t), 1, 0)
+        eps = jax.vmap(est.normal_noise)(k_act)
+        w = jax.vmap(lambda k: est.weibull_noise(k, cfg.estimator != "mvd-uncoupled"))(k_mvd)
+        return t, eps, w
 
     def probe(self, cfg, rbf, theta, eta, state, sigma, key):
         """Variance of grad_variance_samples estimates of dJ/dmu at `state`, nothing updated."""
         g = rbf.factors(state.obs)
         mu, v = rbf.dot(theta, g), rbf.dot(eta, g)
-        q = self.q_hat(cfg, rbf, eta, state, 0)
+        q = self.q_hat(cfg, rbf, eta, state, g, 0)
         keys = jax.random.split(key, cfg.grad_variance_samples)
         draws = jax.vmap(lambda k: est.gaussian_mean_grad(
-            cfg.estimator, lambda a: q(a)[0], mu, sigma, k, baseline=v))(keys)
+            cfg.estimator, q, mu, sigma, k, baseline=v))(keys)
         return jnp.var(draws * self.actor_scale(cfg, sigma), ddof=1)
 
     def evaluate(self, cfg, rbf, theta, key):
@@ -245,9 +281,10 @@ class _Run:
         state = self.env.reset(k_reset)
         grad_var = self.probe(cfg, rbf, theta, eta, state, sigma, k_probe)
         zero = jnp.zeros((), jnp.float32)
-        init = (theta, eta, state, rbf.factors(state.obs), zero + 1.0, zero)
-        step = lambda c, t: self.step(cfg, rbf, sigma, k_steps, c, t)  # noqa: E731
-        (theta, eta, *_, ret), _ = jax.lax.scan(step, init, jnp.arange(self.length))
+        g = rbf.factors(state.obs)
+        init = (theta, eta, state, g, rbf.dot(eta, g), zero + 1.0, zero)
+        step = lambda c, xs: self.step(cfg, rbf, sigma, c, xs)  # noqa: E731
+        (theta, eta, *_, ret), _ = jax.lax.scan(step, init, self.step_noise(cfg, k_steps))
         eval_ret = self.evaluate(cfg, rbf, theta, k_eval)
         finite = jnp.isfinite(ret) & jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(eta))
         return (theta, eta), (ret, eval_ret, grad_var, finite)
@@ -271,14 +308,24 @@ def run_keys(key, num_seeds: int, num_repeats: int):
     return keys.reshape(num_seeds * num_repeats)
 
 
+def _runs_mesh(devices, n):
+    """A 1-d mesh over the runs axis, and n rounded up to a multiple of the device count."""
+    devices = list(jax.devices() if devices is None else devices)
+    mesh = Mesh(np.array(devices), ("runs",))
+    return mesh, -(-n // len(devices)) * len(devices)
+
+
 def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
-          callback: Optional[Callable[[dict], Any]] = None) -> Result:
+          callback: Optional[Callable[[dict], Any]] = None, devices=None) -> Result:
     """Train cfg.num_seeds x cfg.num_repeats independent runs of AC-SF / AC-MVD.
 
     key: a `jax.random.key` or legacy `PRNGKey`. env: any brax `Env` with action_size 1 and
     observation bounds (default `envs.make(cfg.env)`). chunk_epochs: run the epochs in jitted
     chunks of this size (the results do not depend on it), calling `callback(progress)` after
     each with epochs_done, epochs, mean_return (latest epoch, over runs) and elapsed seconds.
+    devices: the runs axis is sharded over these (default: all of `jax.devices()`); when the
+    number of runs is not a multiple of their count, padding runs are computed and dropped.
+    Results do not depend on the devices.
     """
     cfg.validate()
     if env is None:
@@ -291,12 +338,18 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     chunk = min(chunk, cfg.epochs)
 
     n = cfg.num_runs
-    shape = (cfg.rbf_per_dim,) * len(runner.low)
+    rbf = RBF(runner.low, runner.high, cfg.rbf_per_dim, cfg.rbf_width, lane=LANE)
+    mesh, n_pad = _runs_mesh(devices, n)
+    runs, everywhere = NamedSharding(mesh, P("runs")), NamedSharding(mesh, P())
     keys = run_keys(key, cfg.num_seeds, cfg.num_repeats)
-    theta = jnp.zeros((n,) + shape, jnp.float32)   # actor and critic weights start at zero
-    eta = jnp.zeros((n,) + shape, jnp.float32)
+    if n_pad > n:  # padding runs: more keys from the same root, results dropped
+        keys = jnp.concatenate([keys, jax.random.split(jax.random.fold_in(keys[0], -1), n_pad - n)])
+    keys = jax.device_put(keys, runs)
+    theta = jax.device_put(jnp.zeros((n_pad,) + rbf.shape, jnp.float32), runs)  # start at zero
+    eta = jax.device_put(jnp.zeros((n_pad,) + rbf.shape, jnp.float32), runs)
 
-    fn = jax.jit(runner.chunk)
+    fn = jax.jit(runner.chunk, in_shardings=(everywhere, runs, runs, runs, everywhere),
+                 out_shardings=runs)
     compiled, compile_s = {}, 0.0
     outs, done, wall, cpu = [], 0, 0.0, 0.0
     while done < cfg.epochs:
@@ -315,9 +368,10 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
         done += size
         if callback is not None:
             callback(dict(epochs_done=done, epochs=cfg.epochs, elapsed=wall + compile_s,
-                          mean_return=float(np.nanmean(out[0][:, -1]))))
+                          mean_return=float(np.nanmean(out[0][:n, -1]))))
 
-    ret, eval_ret, grad_var, finite = (np.concatenate(x, axis=1) for x in zip(*outs))
+    ret, eval_ret, grad_var, finite = (np.concatenate(x, axis=1)[:n] for x in zip(*outs))
+    theta, eta = theta[:n], eta[:n]
     s, r = cfg.num_seeds, cfg.num_repeats
     bad = ~finite
     diverged = np.where(bad.any(axis=1), bad.argmax(axis=1), -1).reshape(s, r)
@@ -326,11 +380,11 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
         config=cfg,
         returns=ret.reshape(s, r, -1), eval_returns=eval_ret.reshape(s, r, -1),
         grad_variance=grad_var.reshape(s, r, -1),
-        actor_weights=np.asarray(theta).reshape(s, r, -1),
-        critic_weights=np.asarray(eta).reshape(s, r, -1),
+        actor_weights=np.asarray(rbf.unpad(theta)).reshape(s, r, -1),
+        critic_weights=np.asarray(rbf.unpad(eta)).reshape(s, r, -1),
         diverged_epoch=diverged,
         timings=dict(compile_seconds=compile_s, run_seconds=wall, cpu_seconds=cpu),
         env_info=dict(name=type(base).__name__, episode_length=runner.length,
                       observation_low=runner.low.tolist(), observation_high=runner.high.tolist(),
-                      num_features=int(np.prod(shape))),
+                      num_features=rbf.num_features),
     )
