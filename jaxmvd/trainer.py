@@ -197,9 +197,15 @@ class _Run:
         plus c phi(s_t) . phi(x), a product of d short dot products (`rbf.kernel`). The executed
         action and the MVD's a+ and a- are one vmapped env.step from s_t, and their next states
         are valued in one pass over the critic.
+
+        The step computes its updates' coefficients and the next step applies them, first thing
+        (`pending`): inside one loop iteration XLA would fuse each coefficient's whole scalar
+        computation into the n^d-entry update loop and redo it for every entry, whereas a value
+        carried by the loop is computed once. The weights every line below sees are the same.
         """
-        theta, eta, state, g, v, alive, ret = carry
+        theta, eta, pending, state, g, v, alive, ret = carry
         t, eps, w = xs                          # the step's random numbers, drawn up front
+        theta, eta = self.apply(rbf, theta, eta, pending)   # the updates of step t - 1
         kind = cfg.estimator
         mu = rbf.dot(theta, g)
         phi = rbf.outer(g)                      # grad_theta g(s_t) = grad_eta V(s_t) = phi(s_t)
@@ -220,7 +226,6 @@ class _Run:
 
         # Critic update: eta <- eta + eps delta grad_eta V(s_t).
         c_eta = _step_size(cfg.critic_lr, alive * delta, phi_norm, cfg.max_grad_norm)
-        eta = eta + c_eta * phi
         k_next = jax.vmap(rbf.kernel, in_axes=(None, 0))(g, g_next)   # phi(s_t) . phi(s')
 
         # Actor update: theta <- theta + eps [d/dmu Q-estimate] grad_theta g(s_t, theta).
@@ -231,16 +236,24 @@ class _Run:
             q_pm = q[1:] + cfg.gamma * keep[1:] * branch_step * k_next[1:]
             signal = est.measure_valued(q_pm[0], q_pm[1], sigma)
         else:                                   # pathwise: dQ/da at a_t
-            q_a = self.q_hat(cfg, rbf, eta - c_eta * phi, state, g, t, branch_step)
+            q_a = self.q_hat(cfg, rbf, eta, state, g, t, branch_step)
             signal = jax.grad(q_a)(a)
         signal = signal * self.actor_scale(cfg, sigma)
-        theta = theta + _step_size(cfg.actor_lr, alive * signal, phi_norm, cfg.max_grad_norm) * phi
+        c_theta = _step_size(cfg.actor_lr, alive * signal, phi_norm, cfg.max_grad_norm)
+        pending = (c_theta, c_eta, g)           # theta += c_theta phi(s_t), eta += c_eta phi(s_t)
 
         nxt = jax.tree.map(lambda x: x[0], nxt)
         v = v_next[0] + c_eta * k_next[0]       # V(s_{t+1}) under the updated critic
         ret = ret + alive * nxt.reward
         alive = alive * (1.0 - nxt.done)        # a terminated episode stops learning
-        return (theta, eta, nxt, g_next[0], v, alive, ret), None
+        return (theta, eta, pending, nxt, g_next[0], v, alive, ret), None
+
+    @staticmethod
+    def apply(rbf, theta, eta, pending):
+        """theta + c_theta phi(s), eta + c_eta phi(s) for pending = (c_theta, c_eta, g(s))."""
+        c_theta, c_eta, g = pending
+        phi = rbf.outer(g)
+        return theta + c_theta * phi, eta + c_eta * phi
 
     def step_noise(self, cfg, key):
         """Per step t: (t, eps_t, W_t) from fold_in(key, t), drawn for the whole episode at once."""
@@ -282,9 +295,10 @@ class _Run:
         grad_var = self.probe(cfg, rbf, theta, eta, state, sigma, k_probe)
         zero = jnp.zeros((), jnp.float32)
         g = rbf.factors(state.obs)
-        init = (theta, eta, state, g, rbf.dot(eta, g), zero + 1.0, zero)
+        init = (theta, eta, (zero, zero, g), state, g, rbf.dot(eta, g), zero + 1.0, zero)
         step = lambda c, xs: self.step(cfg, rbf, sigma, c, xs)  # noqa: E731
-        (theta, eta, *_, ret), _ = jax.lax.scan(step, init, self.step_noise(cfg, k_steps))
+        (theta, eta, pending, *_, ret), _ = jax.lax.scan(step, init, self.step_noise(cfg, k_steps))
+        theta, eta = self.apply(rbf, theta, eta, pending)
         eval_ret = self.evaluate(cfg, rbf, theta, k_eval)
         finite = jnp.isfinite(ret) & jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(eta))
         return (theta, eta), (ret, eval_ret, grad_var, finite)
