@@ -97,6 +97,18 @@ class RBF:
         """phi(s1) . phi(s2) = kappa^2 prod_k g1_k . g2_k (n d multiply-adds, not n^d)."""
         return self.kappa**2 * jnp.prod(jnp.sum(g1 * g2, axis=-1))
 
+    def kernel_matrix(self, g1, g2):
+        """phi(s_i) . phi(s'_j) for factors g1 (k, d, m) and g2 (q, d, m): shape (k, q)."""
+        return self.kappa**2 * jnp.prod(jnp.einsum("idm,jdm->ijd", g1, g2), axis=-1)
+
+    def outer_sum(self, coef, gs):
+        """sum_i coef_i phi(s_i) as a tensor of self.shape: a rank-k update as one matmul."""
+        n = self.per_dim
+        lead = coef[:, None] * gs[:, 0, :n]
+        for k in range(1, self.dim - 1):
+            lead = (lead[:, :, None] * gs[:, k, None, :n]).reshape(lead.shape[0], -1)
+        return self.kappa * (lead.T @ gs[:, -1]).reshape(self.shape)
+
     def norm(self, g):
         """||phi(s)||, from the factors."""
         return jnp.sqrt(self.kernel(g, g))

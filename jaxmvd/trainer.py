@@ -23,12 +23,15 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from jaxmvd import estimators as est
+from jaxmvd.buffered import BufferedWeights
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
 from jaxmvd.features import RBF
 from jaxmvd.stats import per_unit, t_ci95
 
 # The weight tensors' last axis is zero-padded to a multiple of LANE floats (see features.py).
 LANE = 8
+# Steps whose rank-one updates are buffered before they are written into the weights.
+BLOCK = 8
 
 
 # ----------------------------------------------------------------------------------------------
@@ -179,37 +182,30 @@ class _Run:
             return 1.0 / est.mvd_constant(sigma)
         return 1.0
 
-    def q_hat(self, cfg, rbf, eta, state, g, t, critic_step=0.0):
-        """a -> Q(s_t, a) = r + gamma V(s'): one env step from `state` plus bootstrap, with V under
-        the critic after a step of coefficient `critic_step` on phi(s_t) (g: s_t's factors)."""
+    def q_hat(self, cfg, rbf, value, state, t):
+        """a -> Q(s_t, a) = r + gamma V(s'): one env step from `state` plus bootstrap, where
+        value(g') = V(s') for the RBF factors g' of s'."""
         def q(a):
             nxt = self.env.step(state, jnp.reshape(a, (1,)))
-            g_next = rbf.factors(nxt.obs)
-            v_next = rbf.dot(eta, g_next) + critic_step * rbf.kernel(g, g_next)
+            v_next = value(rbf.factors(nxt.obs))
             return nxt.reward + cfg.gamma * self.continuation(cfg, nxt.done, t) * v_next
         return q
 
     def step(self, cfg, rbf, sigma, carry, xs):
         """One time step of Algorithm 1 (sf*) or Algorithm 2 (mvd*), or the pathwise variant.
 
-        Carried: theta, eta, the State s_t, its RBF factors g and v = V_eta(s_t). Both updates
-        are rank one, w <- w + c phi(s_t), so a value under the updated weights is the old value
-        plus c phi(s_t) . phi(x), a product of d short dot products (`rbf.kernel`). The executed
+        Carried: theta and eta as `BufferedWeights` (the step's rank-one updates go into buffer
+        slot `slot`), the State s_t, its RBF factors g and v = V_eta(s_t). A value under the
+        updated critic is the old value plus c_eta phi(s_t) . phi(x) (`rbf.kernel`). The executed
         action and the MVD's a+ and a- are one vmapped env.step from s_t, and their next states
         are valued in one pass over the critic.
-
-        The step computes its updates' coefficients and the next step applies them, first thing
-        (`pending`): inside one loop iteration XLA would fuse each coefficient's whole scalar
-        computation into the n^d-entry update loop and redo it for every entry, whereas a value
-        carried by the loop is computed once. The weights every line below sees are the same.
         """
-        theta, eta, pending, state, g, v, alive, ret = carry
-        t, eps, w = xs                          # the step's random numbers, drawn up front
-        theta, eta = self.apply(rbf, theta, eta, pending)   # the updates of step t - 1
+        theta, eta, state, g, v, alive, ret = carry
+        t, slot, eps, w = xs                    # the step's random numbers, drawn up front
+        alive = alive * (t < self.length)       # steps that pad the last block do nothing
         kind = cfg.estimator
-        mu = rbf.dot(theta, g)
-        phi = rbf.outer(g)                      # grad_theta g(s_t) = grad_eta V(s_t) = phi(s_t)
-        phi_norm = rbf.norm(g)
+        mu = theta.values(rbf, g[None])[0]
+        phi_norm = rbf.norm(g)                  # grad_theta g(s_t) = grad_eta V(s_t) = phi(s_t)
 
         # Sample action a_t from pi; for MVD also compute a+, a- with a common random number.
         a = est.gaussian_action(mu, sigma, eps)
@@ -219,14 +215,14 @@ class _Run:
         # Execute them in env from s_t: observe s_{t+1}, r_{t+1} (and s+-, r+-).
         nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions[:, None])
         g_next = jax.vmap(rbf.factors)(nxt.obs)
-        v_next = rbf.dot_many(eta, g_next)      # V(s_{t+1}) (and V(s+-)) under the old critic
+        v_next = eta.values(rbf, g_next)        # V(s_{t+1}) (and V(s+-)) under the old critic
         keep = self.continuation(cfg, nxt.done, t)
         q = nxt.reward + cfg.gamma * keep * v_next   # Q(s_t, a) = r + gamma V(s')
         delta = q[0] - v                        # TD error
 
         # Critic update: eta <- eta + eps delta grad_eta V(s_t).
         c_eta = _step_size(cfg.critic_lr, alive * delta, phi_norm, cfg.max_grad_norm)
-        k_next = jax.vmap(rbf.kernel, in_axes=(None, 0))(g, g_next)   # phi(s_t) . phi(s')
+        k_next = rbf.kernel_matrix(g[None], g_next)[0]   # phi(s_t) . phi(s')
 
         # Actor update: theta <- theta + eps [d/dmu Q-estimate] grad_theta g(s_t, theta).
         branch_step = c_eta if cfg.critic_first else 0.0
@@ -236,39 +232,51 @@ class _Run:
             q_pm = q[1:] + cfg.gamma * keep[1:] * branch_step * k_next[1:]
             signal = est.measure_valued(q_pm[0], q_pm[1], sigma)
         else:                                   # pathwise: dQ/da at a_t
-            q_a = self.q_hat(cfg, rbf, eta, state, g, t, branch_step)
-            signal = jax.grad(q_a)(a)
+            value = lambda gn: (eta.values(rbf, gn[None])[0]  # noqa: E731
+                                + branch_step * rbf.kernel(g, gn))
+            signal = jax.grad(self.q_hat(cfg, rbf, value, state, t))(a)
         signal = signal * self.actor_scale(cfg, sigma)
         c_theta = _step_size(cfg.actor_lr, alive * signal, phi_norm, cfg.max_grad_norm)
-        pending = (c_theta, c_eta, g)           # theta += c_theta phi(s_t), eta += c_eta phi(s_t)
 
+        eta = eta.add(slot, c_eta, g)           # eta += c_eta phi(s_t)
+        theta = theta.add(slot, c_theta, g)     # theta += c_theta phi(s_t)
         nxt = jax.tree.map(lambda x: x[0], nxt)
         v = v_next[0] + c_eta * k_next[0]       # V(s_{t+1}) under the updated critic
         ret = ret + alive * nxt.reward
         alive = alive * (1.0 - nxt.done)        # a terminated episode stops learning
-        return (theta, eta, pending, nxt, g_next[0], v, alive, ret), None
+        return (theta, eta, nxt, g_next[0], v, alive, ret), None
 
-    @staticmethod
-    def apply(rbf, theta, eta, pending):
-        """theta + c_theta phi(s), eta + c_eta phi(s) for pending = (c_theta, c_eta, g(s))."""
-        c_theta, c_eta, g = pending
-        phi = rbf.outer(g)
-        return theta + c_theta * phi, eta + c_eta * phi
-
-    def step_noise(self, cfg, key):
-        """Per step t: (t, eps_t, W_t) from fold_in(key, t), drawn for the whole episode at once."""
-        t = jnp.arange(self.length)
+    def episode(self, cfg, rbf, sigma, theta, eta, state, key):
+        """for t in episode length: the steps, in blocks of BLOCK whose updates are buffered."""
+        blocks = -(-self.length // BLOCK)
+        t = jnp.arange(blocks * BLOCK)
         k_act, k_mvd = jnp.moveaxis(jax.vmap(lambda i: jax.random.split(
             jax.random.fold_in(key, i)))(t), 1, 0)
         eps = jax.vmap(est.normal_noise)(k_act)
         w = jax.vmap(lambda k: est.weibull_noise(k, cfg.estimator != "mvd-uncoupled"))(k_mvd)
-        return t, eps, w
+        xs = jax.tree.map(lambda x: x.reshape((blocks, BLOCK) + x.shape[1:]),
+                          (t, t % BLOCK, eps, w))
+
+        def block(carry, xs):
+            theta, eta, *rest = carry
+            theta = BufferedWeights.start(theta, rbf, BLOCK)
+            eta = BufferedWeights.start(eta, rbf, BLOCK)
+            carry, _ = jax.lax.scan(lambda c, x: self.step(cfg, rbf, sigma, c, x),
+                                    (theta, eta, *rest), xs)
+            theta, eta, *rest = carry
+            return (theta.flush(rbf), eta.flush(rbf), *rest), None
+
+        zero = jnp.zeros((), jnp.float32)
+        g = rbf.factors(state.obs)
+        init = (theta, eta, state, g, rbf.dot(eta, g), zero + 1.0, zero)
+        (theta, eta, *_, ret), _ = jax.lax.scan(block, init, xs)
+        return theta, eta, ret
 
     def probe(self, cfg, rbf, theta, eta, state, sigma, key):
         """Variance of grad_variance_samples estimates of dJ/dmu at `state`, nothing updated."""
         g = rbf.factors(state.obs)
         mu, v = rbf.dot(theta, g), rbf.dot(eta, g)
-        q = self.q_hat(cfg, rbf, eta, state, g, 0)
+        q = self.q_hat(cfg, rbf, lambda gn: rbf.dot(eta, gn), state, 0)
         keys = jax.random.split(key, cfg.grad_variance_samples)
         draws = jax.vmap(lambda k: est.gaussian_mean_grad(
             cfg.estimator, q, mu, sigma, k, baseline=v))(keys)
@@ -293,12 +301,7 @@ class _Run:
         k_reset, k_probe, k_steps, k_eval = jax.random.split(jax.random.fold_in(run_key, i), 4)
         state = self.env.reset(k_reset)
         grad_var = self.probe(cfg, rbf, theta, eta, state, sigma, k_probe)
-        zero = jnp.zeros((), jnp.float32)
-        g = rbf.factors(state.obs)
-        init = (theta, eta, (zero, zero, g), state, g, rbf.dot(eta, g), zero + 1.0, zero)
-        step = lambda c, xs: self.step(cfg, rbf, sigma, c, xs)  # noqa: E731
-        (theta, eta, pending, *_, ret), _ = jax.lax.scan(step, init, self.step_noise(cfg, k_steps))
-        theta, eta = self.apply(rbf, theta, eta, pending)
+        theta, eta, ret = self.episode(cfg, rbf, sigma, theta, eta, state, k_steps)
         eval_ret = self.evaluate(cfg, rbf, theta, k_eval)
         finite = jnp.isfinite(ret) & jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(eta))
         return (theta, eta), (ret, eval_ret, grad_var, finite)
