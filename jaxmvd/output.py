@@ -1,0 +1,156 @@
+"""The output folder of a run, written whole or not at all.
+
+`atomic_folder(path)` yields a temporary sibling folder and renames it to `path` only when the
+block finishes; an exception or Ctrl-C removes it. `write_run(folder, results)` fills a folder
+with one environment's results (one `Result` per estimator):
+
+- config.json: {"estimators": [...], "configs": {estimator: Config.to_dict()}, "seed",
+  "env_info", "versions" (jax, jaxlib, jaxmvd, ...), "device", "machine", "command"}.
+- results.npz: per estimator returns, eval_returns, grad_variance (num_seeds, num_repeats,
+  epochs), diverged_epoch (num_seeds, num_repeats; -1 = never), actor_weights and
+  critic_weights (num_seeds, num_repeats, F), and `estimators` (their names). With one
+  estimator the arrays have these plain names; with several, each name is prefixed by the
+  estimator, "sf/returns", "mvd/returns", ... `load_results(folder)` reads either layout.
+- summary.json: `Result.summary()` (reward_mean, reward_ci95, cpu_seconds_per_epoch,
+  wall_seconds, compile_seconds, diverged_runs, ...), NaN written as null; with several
+  estimators, {estimator: summary}.
+- returns.png, grad_variance.png: `jaxmvd.plots`.
+"""
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import platform
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+from typing import Iterator, Sequence
+
+import numpy as np
+
+from jaxmvd import plots
+
+ARRAYS = ("returns", "eval_returns", "grad_variance", "diverged_epoch", "actor_weights",
+          "critic_weights")
+
+
+# ----------------------------------------------------------------------------------------------
+# What ran where
+# ----------------------------------------------------------------------------------------------
+def cpu_model() -> str:
+    """The CPU's model name from /proc/cpuinfo, else what `platform` knows."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
+
+
+def machine_info() -> dict:
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        usable = os.cpu_count()
+    return dict(cpu_model=cpu_model(), cpu_count=os.cpu_count(), usable_cpus=usable,
+                platform=platform.platform(), python=platform.python_version())
+
+
+def versions() -> dict:
+    import jax
+    import jaxlib
+
+    import jaxmvd
+    return dict(jax=jax.__version__, jaxlib=jaxlib.__version__, jaxmvd=jaxmvd.__version__,
+                numpy=np.__version__)
+
+
+def device_info() -> dict:
+    import jax
+    dev = jax.devices()[0]
+    return dict(platform=dev.platform, kind=getattr(dev, "device_kind", ""), name=str(dev),
+                count=jax.device_count())
+
+
+# ----------------------------------------------------------------------------------------------
+# Writing
+# ----------------------------------------------------------------------------------------------
+def jsonable(obj):
+    """obj with NumPy scalars and arrays made plain, and NaN or inf written as None."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def write_json(path, obj) -> None:
+    with open(path, "w") as f:
+        json.dump(jsonable(obj), f, indent=2, allow_nan=False)
+        f.write("\n")
+
+
+@contextlib.contextmanager
+def atomic_folder(path) -> Iterator[Path]:
+    """Yield a temporary sibling of `path`; rename it to `path` at the end, or remove it."""
+    path = Path(path)
+    if path.exists():
+        raise FileExistsError(f"{path} already exists")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-", dir=path.parent))
+    try:
+        os.chmod(tmp, 0o755)
+        yield tmp
+        os.rename(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def write_run(folder, results: Sequence, *, seed: int, command=None) -> None:
+    """Write config.json, results.npz, summary.json and the two figures into `folder`."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    kinds = [r.config.estimator for r in results]
+    single = len(results) == 1
+
+    write_json(folder / "config.json", dict(
+        estimators=kinds, configs={r.config.estimator: r.config.to_dict() for r in results},
+        seed=seed, env_info=results[0].env_info, versions=versions(), device=device_info(),
+        machine=machine_info(), command=list(sys.argv) if command is None else list(command)))
+
+    arrays = {"estimators": np.array(kinds)}
+    for r in results:
+        prefix = "" if single else f"{r.config.estimator}/"
+        arrays.update({prefix + name: np.asarray(getattr(r, name)) for name in ARRAYS})
+    np.savez(folder / "results.npz", **arrays)
+
+    summaries = {r.config.estimator: r.summary() for r in results}
+    write_json(folder / "summary.json", summaries[kinds[0]] if single else summaries)
+
+    plots.plot_returns(results, folder / "returns.png")
+    plots.plot_grad_variance(results, folder / "grad_variance.png")
+
+
+def load_results(folder) -> dict:
+    """{estimator: {array name: array}} from a folder's results.npz, in either layout."""
+    with np.load(Path(folder) / "results.npz") as data:
+        kinds = [str(k) for k in data["estimators"]]
+        if len(kinds) == 1:
+            return {kinds[0]: {name: data[name] for name in ARRAYS}}
+        return {k: {name: data[f"{k}/{name}"] for name in ARRAYS} for k in kinds}
+
+
+__all__ = ["atomic_folder", "write_run", "load_results", "write_json", "jsonable",
+           "machine_info", "versions", "device_info", "cpu_model"]

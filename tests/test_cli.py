@@ -1,0 +1,335 @@
+"""The command line (`python -m jaxmvd.run`, `python -m jaxmvd.reproduce`) end to end, in
+subprocesses on tiny runs, and the output folder's writer on hand-made Results.
+
+What is checked is what a user sees: the files and their shapes, valid PNGs of the documented
+size, stdout free of import noise, one-line usage errors with exit status 2, and no folder left
+behind by an interrupted run.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from jaxmvd import Config, Result  # noqa: E402
+from jaxmvd import output, plots  # noqa: E402
+from jaxmvd.run import flag_of  # noqa: E402
+
+TINY = ["--seeds", "2", "--repeats", "1", "--rbf-per-dim", "5"]
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+PNG_SHAPE = (round(plots.FIGSIZE[1] * plots.DPI), round(plots.FIGSIZE[0] * plots.DPI))
+ARRAYS_3D = ("returns", "eval_returns", "grad_variance")
+
+
+def _command(module, *args):
+    return [sys.executable, "-m", module, *map(str, args)]
+
+
+def _env():
+    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    return dict(os.environ, PYTHONPATH=path)
+
+
+def cli(module, *args, cwd, timeout=120):
+    return subprocess.run(_command(module, *args), capture_output=True, text=True, env=_env(),
+                          cwd=cwd, timeout=timeout)
+
+
+def assert_png(path: Path):
+    import matplotlib.image as mpimg
+
+    assert path.read_bytes()[:8] == PNG_SIGNATURE, path
+    image = mpimg.imread(path)
+    assert image.shape[:2] == PNG_SHAPE, (path, image.shape)
+    assert image[..., :3].std() > 0.05, f"{path} looks blank"
+
+
+def assert_no_traceback(text: str):
+    assert "Traceback" not in text, text
+
+
+# ----------------------------------------------------------------------------------------------
+# python -m jaxmvd.run
+# ----------------------------------------------------------------------------------------------
+def test_run_writes_the_folder_for_two_estimators(tmp_path):
+    out = tmp_path / "out"
+    proc = cli("jaxmvd.run", "--env", "pendulum", "--estimator", "sf,mvd", *TINY,
+               "--epochs", 4, "--out", out, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert_no_traceback(proc.stderr)
+
+    # stdout: our table and the folder, nothing else (no "Failed to import warp" or the like).
+    lines = proc.stdout.splitlines()
+    assert len(lines) == 4, proc.stdout
+    assert lines[0].split()[:2] == ["env", "estimator"] and "95% CI" in lines[0]
+    assert [ln.split()[:2] for ln in lines[1:3]] == [["pendulum-v0", "sf"], ["pendulum-v0", "mvd"]]
+    assert "±" in lines[1] and lines[3] == f"results: {out}"
+    # stderr: one compile line and progress lines per estimator, ending at 4/4.
+    for kind in ("sf", "mvd"):
+        assert f"pendulum-v0 {kind}: epoch 4/4" in proc.stderr
+        assert "ETA" in proc.stderr
+
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary sibling left
+    assert sorted(p.name for p in out.iterdir()) == [
+        "config.json", "grad_variance.png", "results.npz", "returns.png", "summary.json"]
+
+    config = json.loads((out / "config.json").read_text())
+    assert config["estimators"] == ["sf", "mvd"]
+    for kind in ("sf", "mvd"):
+        c = config["configs"][kind]
+        assert (c["env"], c["estimator"], c["num_seeds"], c["num_repeats"], c["epochs"],
+                c["rbf_per_dim"]) == ("pendulum-v0", kind, 2, 1, 4, 5)
+        assert Config(**c) == Config.paper("pendulum", kind, num_seeds=2, num_repeats=1,
+                                           epochs=4, rbf_per_dim=5)
+    assert set(config["versions"]) >= {"jax", "jaxlib", "jaxmvd"}
+    assert config["device"]["platform"] and config["seed"] == 0
+
+    with np.load(out / "results.npz") as data:
+        assert list(data["estimators"]) == ["sf", "mvd"]
+        for kind in ("sf", "mvd"):
+            for name in ARRAYS_3D:
+                assert data[f"{kind}/{name}"].shape == (2, 1, 4)
+            for name in ("actor_weights", "critic_weights"):
+                assert data[f"{kind}/{name}"].shape == (2, 1, 5**3)
+            assert data[f"{kind}/diverged_epoch"].shape == (2, 1)
+    loaded = output.load_results(out)
+    assert list(loaded) == ["sf", "mvd"] and loaded["mvd"]["returns"].shape == (2, 1, 4)
+
+    summary = json.loads((out / "summary.json").read_text())
+    for kind in ("sf", "mvd"):
+        s = summary[kind]
+        for key in ("reward_mean", "reward_ci95", "cpu_seconds_per_epoch", "wall_seconds",
+                    "compile_seconds"):
+            assert isinstance(s[key], float) and np.isfinite(s[key]), (kind, key)
+        assert s["diverged_runs"] == [] and s["num_runs"] == 2
+        assert np.isclose(s["reward_mean"], loaded[kind]["returns"].mean(), rtol=1e-5)
+
+    assert_png(out / "returns.png")
+    assert_png(out / "grad_variance.png")
+
+
+def _main_in_process(main, argv, capsys):
+    """(exit status, stdout, stderr) of a CLI main called here, as its process would end."""
+    try:
+        code = main(list(map(str, argv)))
+    except SystemExit as exit_:
+        code = exit_.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+USAGE_ERRORS = [
+    # (module, argv, the flag the message must name, text it must contain)
+    ("run", ["--estimator", "foo"], "--estimator", "allowed: sf, sf-nobaseline, mvd"),
+    ("run", ["--estimator", "sf,foo"], "--estimator", "allowed"),
+    ("run", ["--epochs", "0"], "--epochs", "must be an integer >= 1"),
+    ("run", ["--actor-lr", "-1"], "--actor-lr", "must be >= 0"),
+    ("run", ["--env", "nope"], "--env", "pendulum-v0"),
+    ("run", ["--seeds", "two"], "--seeds", "not an integer"),
+    ("run", ["--gamma", "1.5"], "--gamma", "must be <= 1"),
+    ("run", ["--rbf-per-dim", "5000"], "--rbf-per-dim", "GiB"),
+    ("run", ["--chunk-epochs", "0"], "--chunk-epochs", ">= 1"),
+    ("run", ["--bogus"], "", "unrecognized arguments: --bogus"),
+    ("reproduce", ["--repeats", "0"], "--repeats", "must be an integer >= 1"),
+]
+
+
+@pytest.mark.parametrize("module, argv, flag, text", USAGE_ERRORS,
+                         ids=[" ".join(c[1]) for c in USAGE_ERRORS])
+def test_usage_errors_are_one_line_with_exit_status_2(module, argv, flag, text, tmp_path,
+                                                      capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    main = __import__(f"jaxmvd.{module}", fromlist=["main"]).main
+    code, out, err = _main_in_process(main, argv, capsys)
+    assert code == 2 and out == "", (code, out, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "error" in lines[0], err
+    assert text in lines[0] and (not flag or f"argument {flag}:" in lines[0]), err
+    assert list(tmp_path.iterdir()) == []  # nothing created, not even runs/
+
+
+def test_out_must_be_new(tmp_path, capsys):
+    from jaxmvd.run import main
+    (tmp_path / "taken").mkdir()
+    code, out, err = _main_in_process(main, ["--out", tmp_path / "taken"], capsys)
+    assert code == 2 and "argument --out" in err and "already exists" in err
+
+
+def test_usage_errors_reach_the_user_without_traceback(tmp_path):
+    """In real processes: status 2, one line on stderr, nothing on stdout."""
+    cases = [("jaxmvd.run", "--epochs", "0"), ("jaxmvd.reproduce", "--seeds", "0")]
+    procs = [subprocess.Popen(_command(*case), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, env=_env(), cwd=tmp_path) for case in cases]
+    for case, proc in zip(cases, procs):
+        out, err = proc.communicate(timeout=120)
+        assert proc.returncode == 2 and out == "", (case, out, err)
+        assert_no_traceback(err)
+        assert len(err.strip().splitlines()) == 1 and f"argument {case[1]}" in err, (case, err)
+
+
+def test_help_shows_every_config_flag_with_its_default(capsys):
+    from jaxmvd.run import main
+    code, out, _ = _main_in_process(main, ["--help"], capsys)
+    assert code == 0
+    for field in dataclasses.fields(Config):
+        assert flag_of(field.name) in out, field.name
+    for text in ("--seeds", "--repeats", "--episode-length", "--preset", "--out", "--seed",
+                 "(default: 0.0001)", "(default: 500)", "--preset none: true"):
+        assert text in out, text
+
+
+def test_ctrl_c_stops_at_the_next_chunk_and_writes_nothing(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        _command("jaxmvd.run", *TINY, "--epochs", 20000, "--chunk-epochs", 100, "--out", out),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(), cwd=tmp_path)
+    seen = []
+    try:
+        for line in proc.stderr:
+            seen.append(line)
+            if ": epoch " in line:
+                break
+        assert seen and "100/20000" in seen[-1], "".join(seen)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, stderr
+    assert stdout == ""
+    assert_no_traceback(stderr)
+    assert "stopping after the current chunk" in stderr
+    assert "interrupted" in stderr and "no output folder written" in stderr
+    assert list(tmp_path.iterdir()) == []  # neither the folder nor a temporary sibling
+
+
+# ----------------------------------------------------------------------------------------------
+# python -m jaxmvd.reproduce
+# ----------------------------------------------------------------------------------------------
+def test_reproduce_tiny_writes_table_and_four_figures(tmp_path):
+    out = tmp_path / "repro"
+    proc = cli("jaxmvd.reproduce", *TINY, "--epochs", 3, "--out", out, cwd=tmp_path, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert_no_traceback(proc.stderr)
+    for i, cell in enumerate(["pendulum-v0 sf", "pendulum-v0 mvd", "mountaincar sf",
+                              "mountaincar mvd"]):
+        assert f"[{i + 1}/4] {cell}: epoch 3/3" in proc.stderr
+    assert proc.stdout.startswith("# Reproduction") and f"results: {out}" in proc.stdout
+
+    figures = ["fig1_pendulum_returns.png", "fig2_pendulum_grad_variance.png",
+               "fig3_mountaincar_returns.png", "fig4_mountaincar_grad_variance.png"]
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        ["REPRODUCTION.md", "summary.json", "pendulum", "mountaincar", *figures])
+    for name in figures:
+        assert_png(out / name)
+    md = (out / "REPRODUCTION.md").read_text()
+    for paper in ("-194 ± 16", "-167 ± 11", "88 ± 1", "92 ± 0", "i7-5600U"):
+        assert paper in md
+    rows = [ln for ln in md.splitlines() if ln.startswith(("| Pendulum |", "| MountainCar |"))]
+    assert len(rows) == 4 and all(ln.count("|") == 10 for ln in rows), rows
+    assert "Changed from the paper preset" in md and "jax " in md
+    for name in figures:
+        assert f"]({name})" in md
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert sorted(summary) == ["mountaincar/mvd", "mountaincar/sf", "pendulum/mvd", "pendulum/sf"]
+    assert summary["pendulum/mvd"]["paper"]["reward_mean"] == -167
+    for env, features in (("pendulum", 5**3), ("mountaincar", 5**2)):
+        loaded = output.load_results(out / env)
+        assert list(loaded) == ["sf", "mvd"]
+        assert loaded["sf"]["returns"].shape == (2, 1, 3)
+        assert loaded["mvd"]["actor_weights"].shape == (2, 1, features)
+
+
+# ----------------------------------------------------------------------------------------------
+# The writer and the plots on hand-made Results (no training)
+# ----------------------------------------------------------------------------------------------
+def _fake_result(estimator="mvd", seeds=3, repeats=2, epochs=120, diverge=None, seed=0):
+    rng = np.random.default_rng(seed)
+    cfg = Config.paper("pendulum", estimator, num_seeds=seeds, num_repeats=repeats,
+                       epochs=epochs, rbf_per_dim=5)
+    shape = (seeds, repeats, epochs)
+    returns = -1200 + np.linspace(0, 900, epochs) + 50 * rng.standard_normal(shape)
+    variance = 10.0 ** (rng.standard_normal(shape) + (0 if estimator == "mvd" else 5))
+    diverged = -np.ones((seeds, repeats), int)
+    if diverge is not None:
+        s, r, e = diverge
+        returns[s, r, e:] = np.nan
+        variance[s, r, e:] = np.nan
+        diverged[s, r] = e
+    return Result(config=cfg, returns=returns, eval_returns=returns + 1.0,
+                  grad_variance=variance, actor_weights=np.zeros((seeds, repeats, 125)),
+                  critic_weights=np.ones((seeds, repeats, 125)), diverged_epoch=diverged,
+                  timings=dict(compile_seconds=1.0, run_seconds=2.0, cpu_seconds=3.0),
+                  env_info=dict(name="PendulumV0", episode_length=200))
+
+
+def test_single_estimator_folder_has_plain_keys_and_no_nan_in_summary(tmp_path):
+    result = _fake_result(diverge=(1, 0, 30))
+    with output.atomic_folder(tmp_path / "run") as tmp:
+        output.write_run(tmp, [result], seed=7, command=["test"])
+    folder = tmp_path / "run"
+    with np.load(folder / "results.npz") as data:
+        assert set(data.files) == {"estimators", *output.ARRAYS}
+        assert data["returns"].shape == (3, 2, 120)
+        assert data["diverged_epoch"][1, 0] == 30
+    summary = json.loads((folder / "summary.json").read_text(),
+                         parse_constant=lambda c: pytest.fail(f"{c} in summary.json"))
+    assert summary["estimator"] == "mvd" and np.isfinite(summary["reward_mean"])
+    assert summary["diverged_runs"] == [dict(seed=1, repeat=0, epoch=30)]
+    # The diverged run is left out: seed 1's mean comes from its other repeat alone.
+    window = result.returns[..., -100:].mean(-1)
+    units = [window[0].mean(), window[1, 1], window[2].mean()]
+    assert np.isclose(summary["reward_mean"], np.mean(units))
+    assert json.loads((folder / "config.json").read_text())["seed"] == 7
+    assert_png(folder / "returns.png")
+    assert_png(folder / "grad_variance.png")
+
+
+def test_atomic_folder_leaves_nothing_on_error(tmp_path):
+    with pytest.raises(RuntimeError):
+        with output.atomic_folder(tmp_path / "run") as tmp:
+            (tmp / "config.json").write_text("{}")
+            raise RuntimeError("disk full")
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "run").mkdir()
+    with pytest.raises(FileExistsError):
+        with output.atomic_folder(tmp_path / "run"):
+            pass
+
+
+def test_bands_and_rolling_mean():
+    x = np.array([1.0, 2.0, np.nan, 4.0, 5.0])
+    np.testing.assert_allclose(plots.rolling_mean(x, 2), [1.0, 1.5, 2.0, 4.0, 4.5])
+    values = np.arange(12, dtype=float).reshape(2, 2, 3)      # seeds x repeats x epochs
+    mean, half = plots.mean_ci_per_epoch(values, np.ones((2, 2), bool))
+    units = values.mean(axis=1)                                 # each seed's repeats averaged
+    np.testing.assert_allclose(mean, units.mean(axis=0))
+    np.testing.assert_allclose(half, 12.706204736 * units.std(axis=0, ddof=1) / np.sqrt(2))
+
+
+def test_diverged_runs_are_reported_with_seed_repeat_and_epoch():
+    import io
+
+    from jaxmvd.run import report_diverged
+    stream = io.StringIO()
+    report_diverged(_fake_result(diverge=(2, 1, 41)), stream)
+    (line,) = stream.getvalue().splitlines()
+    assert "seed 2 repeat 1" in line and "epoch 42 of 120" in line and "diverged_epoch=41" in line
+
+
+def test_chunks_divide_the_epochs_where_they_can():
+    from jaxmvd.run import auto_chunk
+    assert [auto_chunk(n) for n in (1, 3, 60, 500, 1000)] == [1, 1, 2, 10, 20]
+    assert auto_chunk(499) == 10  # prime: one shorter last chunk beats 499 chunks of one
