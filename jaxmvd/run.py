@@ -204,11 +204,8 @@ def check_config(cfg: Config) -> None:
 
 def _check_env_spec(cfg: Config) -> None:
     """The trainer's checks of env and feature sizes (they run before compiling; cheap)."""
-    from jaxmvd import trainer
-    spec = getattr(trainer, "_env_spec", None)
-    if spec is not None:
-        import envs
-        spec(envs.make(cfg.env), cfg)
+    from jaxmvd.trainer import check
+    check(cfg)
 
 
 def check_out(path) -> Path:
@@ -308,6 +305,8 @@ class Progress:
         eta = None
         if self.first is None:
             self.first = (now, done)
+        if info.get("run_seconds") and done:  # training time so far, compile time left out
+            eta = info["run_seconds"] / done * (total - done)
         elif done > self.first[1]:
             eta = (now - self.first[0]) / (done - self.first[1]) * (total - done)
         if self.printed is None or done == total or now - self.printed >= self.every:

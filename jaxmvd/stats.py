@@ -17,7 +17,7 @@ def t_ci95(samples: np.ndarray, axis: int = 0):
     """
     x = np.asarray(samples, np.float64)
     n = np.sum(np.isfinite(x), axis=axis)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"), _quiet():
         mean = np.nanmean(np.where(np.isfinite(x), x, np.nan), axis=axis) if x.size else np.nan
         sd = np.nanstd(np.where(np.isfinite(x), x, np.nan), axis=axis, ddof=1)
         t = _scipy_stats.t.ppf(0.975, np.maximum(n - 1, 1))

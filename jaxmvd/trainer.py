@@ -126,6 +126,17 @@ def _env_spec(env, cfg: Config):
     return low, high, int(length)
 
 
+def check(cfg: Config, env=None):
+    """Every check `train` makes before compiling (config values, env interface, memory); returns
+    the env. Raises ValueError with a one-line message naming the bad value."""
+    cfg.validate()
+    if env is None:
+        import envs
+        env = envs.make(cfg.env)
+    _env_spec(env, cfg)
+    return env
+
+
 def _sigma(cfg: Config, epoch):
     """The policy's std at `epoch`: sigma (or sigma^2) linear from sigma_init to sigma_final."""
     frac = epoch / max(cfg.epochs - 1, 1)
@@ -344,10 +355,7 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     number of runs is not a multiple of their count, padding runs are computed and dropped.
     Results do not depend on the devices.
     """
-    cfg.validate()
-    if env is None:
-        import envs
-        env = envs.make(cfg.env)
+    env = check(cfg, env)
     runner = _Run(cfg, env)
     chunk = cfg.epochs if chunk_epochs is None else int(chunk_epochs)
     if chunk < 1:
@@ -384,8 +392,11 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
         outs.append(out)
         done += size
         if callback is not None:
+            latest = out[0][:n, -1]
+            finite = latest[np.isfinite(latest)]
             callback(dict(epochs_done=done, epochs=cfg.epochs, elapsed=wall + compile_s,
-                          mean_return=float(np.nanmean(out[0][:n, -1]))))
+                          compile_seconds=compile_s, run_seconds=wall,
+                          mean_return=float(finite.mean()) if finite.size else math.nan))
 
     ret, eval_ret, grad_var, finite = (np.concatenate(x, axis=1)[:n] for x in zip(*outs))
     theta, eta = theta[:n], eta[:n]
