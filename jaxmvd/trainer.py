@@ -268,19 +268,25 @@ class _Run:
         xs = jax.tree.map(lambda x: x.reshape((blocks, BLOCK) + x.shape[1:]),
                           (t, t % BLOCK, eps, w))
 
-        def block(carry, xs):
-            theta, eta, *rest = carry
+        def block(carry):
+            b, theta, eta, *rest = carry
             theta = BufferedWeights.start(theta, rbf, BLOCK)
             eta = BufferedWeights.start(eta, rbf, BLOCK)
+            block_xs = jax.tree.map(lambda x: jax.lax.dynamic_index_in_dim(x, b, keepdims=False),
+                                    xs)
             carry, _ = jax.lax.scan(lambda c, x: self.step(cfg, rbf, sigma, c, x),
-                                    (theta, eta, *rest), xs)
+                                    (theta, eta, *rest), block_xs)
             theta, eta, *rest = carry
-            return (theta.flush(rbf), eta.flush(rbf), *rest), None
+            return (b + 1, theta.flush(rbf), eta.flush(rbf), *rest)
+
+        def running(carry):                     # stop once the episode has terminated
+            b, *_, alive, _ = carry
+            return (b < blocks) & (alive > 0)
 
         zero = jnp.zeros((), jnp.float32)
         g = rbf.factors(state.obs)
-        init = (theta, eta, state, g, rbf.dot(eta, g), zero + 1.0, zero)
-        (theta, eta, *_, ret), _ = jax.lax.scan(block, init, xs)
+        init = (0, theta, eta, state, g, rbf.dot(eta, g), zero + 1.0, zero)
+        _, theta, eta, *_, ret = jax.lax.while_loop(running, block, init)
         return theta, eta, ret
 
     def probe(self, cfg, rbf, theta, eta, state, sigma, key):
@@ -295,13 +301,13 @@ class _Run:
 
     def evaluate(self, cfg, rbf, theta, key):
         """One episode with the mean action mu(s) (Algorithm 1/2: "Evaluate policy")."""
-        def body(carry, _):
-            state, alive, ret = carry
+        def body(carry):
+            t, state, alive, ret = carry
             nxt = self.env.step(state, jnp.reshape(rbf.dot(theta, rbf.factors(state.obs)), (1,)))
-            return (nxt, alive * (1.0 - nxt.done), ret + alive * nxt.reward), None
+            return t + 1, nxt, alive * (1.0 - nxt.done), ret + alive * nxt.reward
         zero = jnp.zeros((), jnp.float32)
-        (_, _, ret), _ = jax.lax.scan(body, (self.env.reset(key), zero + 1.0, zero), None,
-                                      length=self.length)
+        _, _, _, ret = jax.lax.while_loop(lambda c: (c[0] < self.length) & (c[2] > 0), body,
+                                          (0, self.env.reset(key), zero + 1.0, zero))
         return ret
 
     def epoch(self, cfg, run_key, carry, i):
@@ -373,8 +379,11 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     theta = jax.device_put(jnp.zeros((n_pad,) + rbf.shape, jnp.float32), runs)  # start at zero
     eta = jax.device_put(jnp.zeros((n_pad,) + rbf.shape, jnp.float32), runs)
 
-    fn = jax.jit(runner.chunk, in_shardings=(everywhere, runs, runs, runs, everywhere),
-                 out_shardings=runs)
+    # Runs are independent: each device runs its own share, with no communication.
+    fn = jax.jit(jax.shard_map(runner.chunk, mesh=mesh, in_specs=(P(), P("runs"), P("runs"),
+                                                                   P("runs"), P()),
+                               out_specs=P("runs"), check_vma=False),
+                 in_shardings=(everywhere, runs, runs, runs, everywhere), out_shardings=runs)
     compiled, compile_s = {}, 0.0
     outs, done, wall, cpu = [], 0, 0.0, 0.0
     while done < cfg.epochs:

@@ -1,0 +1,198 @@
+"""CPU time per epoch of jaxmvd's trainer beside the per-step NumPy reference, in one invocation.
+
+    python benchmarks/cpu_time.py [--epochs 500] [--reference-epochs 500] [--out benchmarks/results]
+
+For each of the paper's four Table-2 cells (paper preset) it measures, through the public API
+(`jaxmvd.train`):
+- one run, and 30 vmapped runs (10 seeds x 3 repeats): wall and CPU seconds per epoch, per run
+  and epoch, and the compile time apart;
+- the NumPy + gymnasium reference (`benchmarks/reference_numpy.py`, one run) per epoch, over
+  `--reference-epochs` epochs (MountainCar's episodes end at the flag, so a short reference run
+  would overstate its time per epoch);
+- the ratio reference / ours per run-epoch.
+Then, for Pendulum MVD, the time per run-epoch against the number of runs (1, 10, 30, 100, 300),
+and the arithmetic rate the trainer achieves (its multiply-adds per step, counted from the
+algorithm) beside a large jitted float32 matmul's on the same machine.
+
+The trainer shards the runs over all JAX devices. On the CPU, unless XLA_FLAGS already says
+otherwise, this script asks XLA for one host device per core (`--devices`, default: all cores),
+so the runs use every core; `--devices 1` measures a single device.
+It writes `cpu_time.json` and `cpu_time.md` into --out and prints the Markdown table.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CELLS = [("pendulum", "sf"), ("pendulum", "mvd"), ("mountaincar", "sf"), ("mountaincar", "mvd")]
+PAPER_CPU_S = {("pendulum", "sf"): 76, ("pendulum", "mvd"): 200,
+               ("mountaincar", "sf"): 25, ("mountaincar", "mvd"): 75}
+
+
+def parse(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--epochs", type=int, default=500, help="epochs per trainer run (default 500)")
+    p.add_argument("--reference-epochs", type=int, default=500,
+                   help="epochs of the NumPy reference run per cell (default 500)")
+    p.add_argument("--runs", default="1,10,30,100,300",
+                   help="numbers of runs for the Pendulum MVD scaling table")
+    p.add_argument("--scaling-epochs", type=int, default=20,
+                   help="epochs per point of the scaling table (default 20)")
+    p.add_argument("--devices", type=int, default=os.cpu_count(),
+                   help="host devices to ask XLA for when XLA_FLAGS does not set them "
+                        "(default: all cores)")
+    p.add_argument("--out", default=str(ROOT / "benchmarks" / "results"),
+                   help="folder for cpu_time.json and cpu_time.md")
+    args = p.parse_args(argv)
+    for name in ("epochs", "reference_epochs", "scaling_epochs", "devices"):
+        if getattr(args, name) < 1:
+            p.error(f"--{name.replace('_', '-')}={getattr(args, name)} must be >= 1")
+    try:
+        args.runs = [int(x) for x in args.runs.split(",")]
+        assert all(r >= 1 for r in args.runs)
+    except (ValueError, AssertionError):
+        p.error(f"--runs={args.runs!r} must be a comma list of integers >= 1")
+    return args
+
+
+def cpu_model() -> str:
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def main(argv=None) -> None:
+    args = parse(argv)
+    if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                                   f" --xla_force_host_platform_device_count={args.devices}")
+    sys.path.insert(0, str(ROOT))
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    import reference_numpy
+    from jaxmvd import Config, train
+
+    key = jax.random.key(0)
+    devices = jax.devices()
+    print(f"# {cpu_model()}, {os.cpu_count()} cores, jax {jax.__version__}, "
+          f"{len(devices)} {devices[0].platform} device(s)", flush=True)
+
+    def timed(cfg):
+        r = train(cfg, key)
+        t = r.timings
+        return dict(compile_s=t["compile_seconds"], wall_s=t["run_seconds"],
+                    cpu_s=t["cpu_seconds"], runs=cfg.num_runs, epochs=cfg.epochs,
+                    wall_s_per_run_epoch=t["run_seconds"] / (cfg.num_runs * cfg.epochs),
+                    cpu_s_per_run_epoch=t["cpu_seconds"] / (cfg.num_runs * cfg.epochs),
+                    wall_s_per_epoch=t["run_seconds"] / cfg.epochs,
+                    cpu_s_per_epoch=t["cpu_seconds"] / cfg.epochs,
+                    reward=r.summary()["reward_mean"])
+
+    cells, total_wall = [], 0.0
+    for env, est in CELLS:
+        one = timed(Config.paper(env, est, num_seeds=1, num_repeats=1, epochs=args.epochs))
+        full = timed(Config.paper(env, est, epochs=args.epochs))
+        ref = reference_numpy.run(env, est, args.reference_epochs, seed=0)
+        ratio = ref["s_per_epoch"] / full["wall_s_per_run_epoch"]
+        total_wall += full["wall_s"] + full["compile_s"]
+        cells.append(dict(env=env, estimator=est, one_run=one, runs30=full,
+                          reference_s_per_epoch=ref["s_per_epoch"],
+                          reference_cpu_s_per_epoch=ref["cpu_s_per_epoch"],
+                          reference_epochs=args.reference_epochs, speedup_vs_reference=ratio,
+                          paper_cpu_s_per_run=PAPER_CPU_S[(env, est)]))
+        print(f"{env:11s} {est:3s}  1 run {one['wall_s_per_epoch'] * 1e3:7.3f} ms/epoch   "
+              f"30 runs {full['wall_s_per_epoch'] * 1e3:7.2f} ms/epoch "
+              f"({full['wall_s_per_run_epoch'] * 1e3:6.3f} ms/run-epoch, whole cell "
+              f"{full['wall_s'] + full['compile_s']:5.1f} s incl. {full['compile_s']:.1f} s "
+              f"compile)   NumPy {ref['s_per_epoch'] * 1e3:6.2f} ms/epoch   x{ratio:6.1f}",
+              flush=True)
+
+    scaling = []
+    for n in args.runs:
+        r = timed(Config.paper("pendulum", "mvd", num_seeds=n, num_repeats=1,
+                               epochs=args.scaling_epochs))
+        scaling.append(r)
+        print(f"pendulum mvd {n:4d} runs: {r['wall_s_per_run_epoch'] * 1e3:7.3f} ms/run-epoch "
+              f"wall, {r['cpu_s_per_run_epoch'] * 1e3:7.3f} ms CPU", flush=True)
+
+    # Arithmetic rate. Multiply-adds per run and step of Pendulum MVD, from the algorithm:
+    # mu (1 contraction of the actor), V(s'), V(s+), V(s-) (3 of the critic), the two rank-8
+    # block updates (1 multiply-add per weight per step each), and the evaluation episode's mu.
+    features = 15 * 15 * 16                      # the padded weight tensor
+    macs_per_step = features * (1 + 3 + 2 + 1)
+    steps = 200
+    best = min(scaling, key=lambda r: r["wall_s_per_run_epoch"])
+    trainer_gflops = 2 * macs_per_step * steps / best["wall_s_per_run_epoch"] / 1e9
+    a = jnp.ones((2048, 2048), jnp.float32)
+    mm = jax.jit(lambda x: x @ x)
+    mm(a).block_until_ready()
+    t0 = time.perf_counter()
+    for _ in range(5):
+        mm(a).block_until_ready()
+    matmul_gflops = 2 * 2048**3 * 5 / (time.perf_counter() - t0) / 1e9
+    print(f"arithmetic: trainer {trainer_gflops:.1f} GFLOP/s (at {best['runs']} runs) vs "
+          f"a 2048x2048 float32 matmul {matmul_gflops:.1f} GFLOP/s", flush=True)
+
+    out = dict(machine=dict(cpu=cpu_model(), cores=os.cpu_count(), jax=jax.__version__,
+                            devices=len(devices), platform=devices[0].platform),
+               epochs=args.epochs, cells=cells, scaling=scaling,
+               all_cells_wall_s=total_wall,
+               arithmetic=dict(trainer_gflops=trainer_gflops, matmul_gflops=matmul_gflops,
+                               macs_per_run_step=macs_per_step))
+    md = markdown(out)
+    folder = Path(args.out)
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, text in (("cpu_time.json", json.dumps(out, indent=2)), ("cpu_time.md", md)):
+        tmp = folder / f".{name}.tmp"
+        tmp.write_text(text)
+        tmp.replace(folder / name)
+    print()
+    print(md)
+
+
+def markdown(out) -> str:
+    m = out["machine"]
+    lines = [f"Measured on {m['cpu']} ({m['cores']} cores), jax {m['jax']}, "
+             f"{m['devices']} {m['platform']} device(s); {out['epochs']} epochs, paper preset.",
+             "",
+             "| cell | 1 run: ms/epoch (wall / CPU) | 30 runs: ms/epoch (wall / CPU) | "
+             "30 runs: ms per run-epoch | compile s | whole cell s (30 runs, incl. compile) | "
+             "NumPy ref ms/epoch | speed-up per run-epoch |",
+             "|---|---|---|---|---|---|---|---|"]
+    for c in out["cells"]:
+        o, f = c["one_run"], c["runs30"]
+        lines.append(
+            f"| {c['env']} {c['estimator'].upper()} | {o['wall_s_per_epoch'] * 1e3:.3f} / "
+            f"{o['cpu_s_per_epoch'] * 1e3:.3f} | {f['wall_s_per_epoch'] * 1e3:.2f} / "
+            f"{f['cpu_s_per_epoch'] * 1e3:.2f} | {f['wall_s_per_run_epoch'] * 1e3:.3f} | "
+            f"{f['compile_s']:.1f} | {f['wall_s'] + f['compile_s']:.1f} | "
+            f"{c['reference_s_per_epoch'] * 1e3:.2f} | {c['speedup_vs_reference']:.0f}x |")
+    lines += ["", f"All four cells (30 runs each, incl. compile): {out['all_cells_wall_s']:.1f} s.",
+              "", "Pendulum MVD, time against the number of vmapped runs "
+              f"({out['scaling'][0]['epochs']} epochs each):", "",
+              "| runs | ms per run-epoch (wall) | ms per run-epoch (CPU) |", "|---|---|---|"]
+    for r in out["scaling"]:
+        lines.append(f"| {r['runs']} | {r['wall_s_per_run_epoch'] * 1e3:.3f} | "
+                     f"{r['cpu_s_per_run_epoch'] * 1e3:.3f} |")
+    a = out["arithmetic"]
+    lines += ["", f"Arithmetic: the trainer does {a['macs_per_run_step']} multiply-adds per run "
+              f"and step (Pendulum MVD) and reaches {a['trainer_gflops']:.1f} GFLOP/s; a 2048x2048 "
+              f"float32 matmul reaches {a['matmul_gflops']:.1f} GFLOP/s on the same machine."]
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    main()
