@@ -23,7 +23,8 @@ from jaxmvd.config import Config
 from jaxmvd.plots import env_label, runs_text
 from jaxmvd.run import (Parser, UsageError, add_common_flags, add_config_flags, check_args,
                         check_config, check_out, default_out, interrupted_exit, make_config,
-                        quiet_nan_statistics, terminate_as_interrupt, train_cells, usage_exit)
+                        quiet_nan_statistics, terminate_as_interrupt, train_cells, usage_exit,
+                        use_all_cores)
 
 ENVS = ("pendulum", "mountaincar")
 PAPER_ESTIMATORS = ("sf", "mvd")
@@ -159,6 +160,7 @@ def write_reproduction(folder, cells: dict, *, seed: int, command: list, total_w
 
 
 def main(argv=None) -> int:
+    use_all_cores()
     parser = build_parser()
     args = parser.parse_args(argv)
     prog = parser.prog

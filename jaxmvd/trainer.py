@@ -374,7 +374,7 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     runs, everywhere = NamedSharding(mesh, P("runs")), NamedSharding(mesh, P())
     keys = run_keys(key, cfg.num_seeds, cfg.num_repeats)
     if n_pad > n:  # padding runs: more keys from the same root, results dropped
-        keys = jnp.concatenate([keys, jax.random.split(jax.random.fold_in(keys[0], -1), n_pad - n)])
+        keys = jnp.concatenate([keys, jax.random.split(keys[-1], n_pad - n)])
     keys = jax.device_put(keys, runs)
     theta = jax.device_put(jnp.zeros((n_pad,) + rbf.shape, jnp.float32), runs)  # start at zero
     eta = jax.device_put(jnp.zeros((n_pad,) + rbf.shape, jnp.float32), runs)

@@ -1,0 +1,105 @@
+"""A plain, dense JAX implementation of Algorithms 1 and 2, the oracle for the fast trainer.
+
+Nothing here is shared with the trainer's arithmetic: features are the direct Appendix-A formula
+(`RBF.dense`, itself tested against NumPy), every update materialises the n^d-vector gradient and
+goes through optax (`clip_by_global_norm` + `sgd`), every value is a full dot product, and the
+estimators are written out. Only the random numbers are drawn the same way as the trainer's (the
+documented key derivation), so that the two can be compared run for run.
+"""
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from jaxmvd.features import RBF
+from jaxmvd.trainer import run_keys
+
+
+def train_dense(cfg, key, env):
+    """returns (returns, eval_returns, theta, eta): arrays over the flattened runs."""
+    base = env.unwrapped if hasattr(env, "unwrapped") else env
+    low, high = np.asarray(base.observation_low), np.asarray(base.observation_high)
+    T = cfg.episode_length or base.max_episode_steps
+    rbf = RBF(low, high, cfg.rbf_per_dim, cfg.rbf_width)
+    F = rbf.num_features
+    parts = [] if cfg.max_grad_norm is None else [optax.clip_by_global_norm(cfg.max_grad_norm)]
+
+    def ascend(w, grad, lr):
+        opt = optax.chain(*parts, optax.sgd(lr))
+        upd, _ = opt.update(-grad, opt.init(w), w)
+        return optax.apply_updates(w, upd)
+
+    def sigma_at(i):
+        frac = i / max(cfg.epochs - 1, 1)
+        if cfg.sigma_schedule == "std":
+            return cfg.sigma_init + (cfg.sigma_final - cfg.sigma_init) * frac
+        return jnp.sqrt(cfg.sigma_init**2 + (cfg.sigma_final**2 - cfg.sigma_init**2) * frac)
+
+    def keep(done, t):
+        k = 1.0 - done
+        return k if cfg.bootstrap_on_truncation else k * (t < T - 1)
+
+    def epoch(carry, i):
+        theta, eta, run_key = carry
+        sigma = sigma_at(i)
+        k_reset, _, k_steps, k_eval = jax.random.split(jax.random.fold_in(run_key, i), 4)
+
+        def step(c, t):
+            theta, eta, state, alive, ret = c
+            k_act, k_mvd = jax.random.split(jax.random.fold_in(k_steps, t))
+            phi = rbf.dense(state.obs)
+            mu, v = theta @ phi, eta @ phi
+            a = mu + sigma * jax.random.normal(k_act, ())
+            nxt = env.step(state, jnp.reshape(a, (1,)))
+            q = nxt.reward + cfg.gamma * keep(nxt.done, t) * (eta @ rbf.dense(nxt.obs))
+            delta = q - v
+            eta_new = ascend(eta, alive * delta * phi, cfg.critic_lr)
+            critic = eta_new if cfg.critic_first else eta
+
+            def q_of(x):
+                s = env.step(state, jnp.reshape(x, (1,)))
+                return s.reward + cfg.gamma * keep(s.done, t) * (critic @ rbf.dense(s.obs))
+
+            if cfg.estimator == "sf":
+                signal = delta * (a - mu) / sigma**2
+            elif cfg.estimator == "sf-nobaseline":
+                signal = q * (a - mu) / sigma**2
+            elif cfg.estimator in ("mvd", "mvd-uncoupled"):
+                coupled = cfg.estimator == "mvd"
+                w = jax.random.weibull_min(k_mvd, scale=math.sqrt(2.0), concentration=2.0,
+                                           shape=(1,) if coupled else (2,))
+                w = jnp.broadcast_to(w, (2,))
+                diff = q_of(mu + sigma * w[0]) - q_of(mu - sigma * w[1])
+                c = 1.0 / (math.sqrt(2 * math.pi) * sigma)
+                signal = diff * (c if cfg.mvd_constant else 1.0)
+            else:
+                signal = jax.grad(q_of)(a)
+            theta_new = ascend(theta, alive * signal * phi, cfg.actor_lr)
+            return (theta_new, eta_new, nxt, alive * (1.0 - nxt.done),
+                    ret + alive * nxt.reward), None
+
+        zero = jnp.zeros((), jnp.float32)
+        (theta, eta, _, _, ret), _ = jax.lax.scan(
+            step, (theta, eta, env.reset(k_reset), zero + 1.0, zero), jnp.arange(T))
+
+        def eval_step(c, _):
+            state, alive, total = c
+            nxt = env.step(state, jnp.reshape(theta @ rbf.dense(state.obs), (1,)))
+            return (nxt, alive * (1.0 - nxt.done), total + alive * nxt.reward), None
+
+        (_, _, eval_ret), _ = jax.lax.scan(eval_step, (env.reset(k_eval), zero + 1.0, zero),
+                                           None, length=T)
+        return (theta, eta, run_key), (ret, eval_ret)
+
+    def one(run_key):
+        zeros = jnp.zeros((F,), jnp.float32)
+        (theta, eta, _), (ret, eval_ret) = jax.lax.scan(epoch, (zeros, zeros, run_key),
+                                                        jnp.arange(cfg.epochs))
+        return ret, eval_ret, theta, eta
+
+    keys = run_keys(key, cfg.num_seeds, cfg.num_repeats)
+    return [np.asarray(x) for x in jax.jit(jax.vmap(one))(keys)]

@@ -1,0 +1,98 @@
+"""The optimised trainer (factorised features, buffered rank-one updates, carried values, early
+exit, sharding) computes what the plain dense Algorithms 1 and 2 compute."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+import envs
+from jaxmvd import Config, train
+from tests.dense_reference import train_dense
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = dict(num_seeds=2, num_repeats=1, epochs=3, rbf_per_dim=7, rbf_width=0.25)
+
+
+def _compare(cfg, env_name=None, rtol=2e-4):
+    env = envs.make(env_name or cfg.env)
+    fast = train(cfg, jax.random.key(3), env=env)
+    ret, eval_ret, theta, eta = train_dense(cfg, jax.random.key(3), env)
+    n = cfg.num_runs
+    np.testing.assert_allclose(fast.returns.reshape(n, -1), ret, rtol=rtol, atol=1e-3)
+    np.testing.assert_allclose(fast.eval_returns.reshape(n, -1), eval_ret, rtol=rtol, atol=1e-3)
+    for got, want in ((fast.actor_weights.reshape(n, -1), theta),
+                      (fast.critic_weights.reshape(n, -1), eta)):
+        scale = np.abs(want).max() + 1e-12
+        assert np.abs(got - want).max() / scale < 1e-3
+    return fast
+
+
+@pytest.mark.parametrize("estimator", ["sf", "sf-nobaseline", "mvd", "mvd-uncoupled", "pathwise"])
+def test_paper_preset_matches_dense_reference(estimator):
+    # critic first, no c, V(s') = 0 at the time limit (the authors' code)
+    cfg = Config.paper("pendulum", estimator, episode_length=60, actor_lr=1e-3, **SMALL)
+    fast = _compare(cfg)
+    assert np.abs(fast.actor_weights).max() > 0  # the actor moved: the comparison means something
+
+
+@pytest.mark.parametrize("estimator", ["sf", "mvd", "pathwise"])
+def test_paper_mathematics_defaults_match_dense_reference(estimator):
+    # Algorithm 2's order, with c, bootstrapping at the time limit, variance schedule
+    cfg = Config(env="pendulum", estimator=estimator, episode_length=45, actor_lr=1e-3,
+                 sigma_schedule="variance", **SMALL)
+    _compare(cfg)
+
+
+def test_clipping_matches_optax_on_the_dense_gradient():
+    cfg = Config.paper("pendulum", "mvd", episode_length=40, actor_lr=1e-2, critic_lr=0.05,
+                       max_grad_norm=0.05, **SMALL)
+    _compare(cfg)
+
+
+def test_mountaincar_termination_matches_dense_reference():
+    # a policy that reaches the flag: the trainer stops its loops early, the dense one masks
+    cfg = Config.paper("mountaincar", "mvd", episode_length=400, actor_lr=0.05, **SMALL)
+    fast = _compare(cfg)
+    assert (fast.returns > 50).any(), "no run reached the flag; the test would not cover it"
+
+
+def test_episode_length_not_a_multiple_of_the_update_block():
+    cfg = Config.paper("pendulum", "sf", episode_length=37, actor_lr=1e-3, **SMALL)
+    _compare(cfg)
+
+
+_SHARDED = """
+import json, sys, jax
+sys.path.insert(0, {root!r})
+from jaxmvd import Config, train
+cfg = Config.paper("pendulum", "mvd", num_seeds=3, num_repeats=1, epochs=3, episode_length=50,
+                   rbf_per_dim=7, rbf_width=0.25, actor_lr=1e-3)
+r = train(cfg, jax.random.key(5))
+print(json.dumps(dict(devices=len(jax.devices()), returns=r.returns.tolist(),
+                      theta=r.actor_weights.tolist())))
+"""
+
+
+def _run_with_devices(n):
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n}",
+               JAX_PLATFORMS="cpu")
+    out = subprocess.run([sys.executable, "-c", _SHARDED.format(root=str(ROOT))], env=env,
+                         capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_sharding_over_two_devices_gives_the_same_runs():
+    one, two = _run_with_devices(1), _run_with_devices(2)
+    assert (one["devices"], two["devices"]) == (1, 2)
+    # 3 runs on 2 devices: a padding run is computed and dropped
+    np.testing.assert_allclose(np.array(two["returns"]), np.array(one["returns"]), rtol=1e-5)
+    np.testing.assert_allclose(np.array(two["theta"]), np.array(one["theta"]), rtol=1e-4,
+                               atol=1e-6)
