@@ -20,8 +20,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SMALL = dict(num_seeds=2, num_repeats=1, epochs=3, rbf_per_dim=7, rbf_width=0.25)
 
 
-def _compare(cfg, env_name=None, rtol=2e-4):
-    env = envs.make(env_name or cfg.env)
+def _compare(cfg, env=None, rtol=2e-4):
+    env = env or envs.make(cfg.env)
     fast = train(cfg, jax.random.key(3), env=env)
     ret, eval_ret, theta, eta = train_dense(cfg, jax.random.key(3), env)
     n = cfg.num_runs
@@ -57,10 +57,12 @@ def test_clipping_matches_optax_on_the_dense_gradient():
 
 
 def test_mountaincar_termination_matches_dense_reference():
-    # a policy that reaches the flag: the trainer stops its loops early, the dense one masks
-    cfg = Config.paper("mountaincar", "mvd", episode_length=400, actor_lr=0.05, **SMALL)
-    fast = _compare(cfg)
-    assert (fast.returns > 50).any(), "no run reached the flag; the test would not cover it"
+    # a flag close to the start, so that episodes terminate at different steps in different
+    # runs: the trainer stops its loops once all have, the dense reference masks to the end
+    env = envs.make("mountaincar", goal_position=-0.45)
+    cfg = Config.paper("mountaincar", "mvd", episode_length=300, actor_lr=0.05, **SMALL)
+    fast = _compare(cfg, env=env)
+    assert 0.2 < (fast.returns > 50).mean() < 1.0, "the episodes must end at different steps"
 
 
 def test_episode_length_not_a_multiple_of_the_update_block():
