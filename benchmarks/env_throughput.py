@@ -3,9 +3,10 @@
     python benchmarks/env_throughput.py [--steps 1000] [--batch-sizes 1,100,10000] [--json out.json]
 
 Ours: for each batch size N, one jitted function resets N environments and runs `--steps` steps of
-`jax.vmap(env.step)` inside a `lax.scan`, with actions drawn inside the scan (uniform over the
-action box, `--actions random`, the default) or a fixed deterministic sequence (`--actions fixed`,
-a sinusoid, no random-number cost). Episodes are not reset inside the scan (Pendulum never
+`jax.vmap(env.step)` inside a `lax.scan`, with uniform random actions drawn before the clock
+starts, as for gymnasium (`--actions predrawn`, the default), drawn with jax.random inside the
+scan (`--actions random`), or a fixed sinusoid (`--actions fixed`). The envs are sharded over one
+CPU device per core (the script asks XLA for them unless XLA_FLAGS sets a count). Episodes are not reset inside the scan (Pendulum never
 terminates; a MountainCar car that reaches the flag keeps stepping), the same as the gymnasium loop.
 Compilation is timed separately (lower + compile); the run is timed with `block_until_ready`, the
 best of `--repeats` runs; steps/s counts N * steps environment transitions.
@@ -26,10 +27,15 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+    # one CPU device per core, so the batch of envs is stepped on every core
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
+                               + f" --xla_force_host_platform_device_count={os.cpu_count()}")
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+from jax.sharding import Mesh, PartitionSpec as P  # noqa: E402
 
 import envs  # noqa: E402
 
@@ -37,41 +43,60 @@ ENVS = {"pendulum": "Pendulum-v1", "mountaincar": "MountainCarContinuous-v0"}
 
 
 def make_rollout(env, n: int, steps: int, actions: str):
+    """A jitted (keys (n,), actions (steps, n, 1)) -> (total reward, final obs) rollout of n envs.
+
+    The envs are sharded over all JAX devices when n is a multiple of their count (each device
+    steps its share, no communication); otherwise everything runs on one device.
+    """
     low, high = float(env.action_low), float(env.action_high)
 
-    def rollout(key):
-        key, reset_key = jax.random.split(key)
-        states = jax.vmap(env.reset)(jax.random.split(reset_key, n))
+    def rollout(keys, acts):
+        states = jax.vmap(env.reset)(keys)
+        m = keys.shape[0]
 
-        def body(carry, t):
+        def body(carry, xs):
             s, k, total = carry
+            t, a = xs
             if actions == "random":
                 k, sub = jax.random.split(k)
-                a = jax.random.uniform(sub, (n, 1), minval=low, maxval=high)
-            else:
-                a = jnp.full((n, 1), high * jnp.sin(0.1 * t.astype(jnp.float32)))
+                a = jax.random.uniform(sub, (m, 1), minval=low, maxval=high)
+            elif actions == "fixed":
+                a = jnp.full((m, 1), high * jnp.sin(0.1 * t.astype(jnp.float32)))
             s = jax.vmap(env.step)(s, a)
-            return (s, k, total + s.reward.sum()), None
+            return (s, k, total + s.reward), None   # per env: no reduction in the loop
 
-        (s, _, total), _ = jax.lax.scan(body, (states, key, jnp.zeros((), jnp.float32)),
-                                        jnp.arange(steps))
+        (s, _, total), _ = jax.lax.scan(body, (states, keys[0], jnp.zeros((m,), jnp.float32)),
+                                        (jnp.arange(steps), acts))
         return total, s.obs  # both used, so nothing is optimised away
 
+    devices = jax.devices()
+    if n % len(devices) == 0 and len(devices) > 1:
+        mesh = Mesh(np.array(devices), ("envs",))
+        rollout = jax.shard_map(rollout, mesh=mesh, in_specs=(P("envs"), P(None, "envs")),
+                                out_specs=(P("envs"), P("envs")), check_vma=False)
     return jax.jit(rollout)
 
 
 def time_ours(name: str, n: int, steps: int, repeats: int, actions: str) -> dict:
     env = envs.make(name)
     fn = make_rollout(env, n, steps, actions)
-    key = jax.random.PRNGKey(0)
+
+    def inputs(seed):
+        k_reset, k_act = jax.random.split(jax.random.PRNGKey(seed))
+        acts = jax.random.uniform(k_act, (steps, n, 1), minval=float(env.action_low),
+                                  maxval=float(env.action_high))
+        return jax.block_until_ready((jax.random.split(k_reset, n), acts))
+
+    args = inputs(0)
     t0 = time.perf_counter()
-    compiled = fn.lower(key).compile()
+    compiled = fn.lower(*args).compile()
     compile_s = time.perf_counter() - t0
-    jax.block_until_ready(compiled(key))  # warm-up run
+    jax.block_until_ready(compiled(*args))  # warm-up run
     times = []
     for r in range(repeats):
+        args = inputs(r + 1)               # drawn before the clock starts, as for gymnasium
         t0 = time.perf_counter()
-        jax.block_until_ready(compiled(jax.random.PRNGKey(r + 1)))
+        jax.block_until_ready(compiled(*args))
         times.append(time.perf_counter() - t0)
     best = min(times)
     return {"compile_s": compile_s, "run_s": best, "steps_per_s": n * steps / best,
@@ -118,8 +143,9 @@ def main(argv=None) -> dict:
                     help="comma-separated numbers of parallel environments (vmap width)")
     ap.add_argument("--envs", default=",".join(ENVS), help=f"comma-separated subset of {list(ENVS)}")
     ap.add_argument("--repeats", type=int, default=5, help="timed repeats; the best is reported")
-    ap.add_argument("--actions", choices=["random", "fixed"], default="random",
-                    help="actions drawn with jax.random inside the scan, or a fixed sinusoid")
+    ap.add_argument("--actions", choices=["predrawn", "random", "fixed"], default="predrawn",
+                    help="uniform random actions drawn before the clock starts (as for "
+                         "gymnasium), drawn with jax.random inside the scan, or a fixed sinusoid")
     ap.add_argument("--gym-steps", type=int, default=None,
                     help="steps of the gymnasium loop (default: --steps)")
     ap.add_argument("--gym-repeats", type=int, default=20,

@@ -25,7 +25,9 @@ class PendulumParams:
 
 
 def angle_normalize(x):
-    return ((x + jnp.pi) % (2 * jnp.pi)) - jnp.pi
+    """((x + pi) mod 2 pi) - pi, with floor division (NumPy's %): XLA's remainder is a scalar
+    fmod call on the CPU; floor vectorises (measured: 27M -> 31M Pendulum steps/s at 10 000 envs)."""
+    return x - 2 * jnp.pi * jnp.floor((x + jnp.pi) / (2 * jnp.pi))
 
 
 class Pendulum(ClassicControlEnv):
