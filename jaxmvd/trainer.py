@@ -2,8 +2,10 @@
 
 Policy pi(a|s) = N(mu = theta . phi(s), sigma^2), critic V(s) = eta . phi(s), phi the RBF
 features (`jaxmvd.features`). `train(cfg, key)` is one jitted computation: every run (seed x
-repeat) is a `vmap` lane, epochs and the steps of an episode are `lax.scan`s, and the MVD's + and
-- branch transitions are one vmapped `env.step` from the same state.
+repeat) is a `vmap` lane and the lanes are sharded over the devices; epochs are a `lax.scan`;
+an episode is a `lax.while_loop` over blocks of BLOCK steps (a `lax.scan` each), which stops
+once every lane's episode has terminated; the executed action and the MVD's + and - branch
+actions are one vmapped `env.step` from the same state.
 
 The trainer sees the environment only through brax's `Env` interface (`reset`, `step`,
 `action_size`) plus what the env says of itself: `observation_low` / `observation_high` (the RBF
