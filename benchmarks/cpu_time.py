@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -61,16 +60,6 @@ def parse(argv=None):
     return args
 
 
-def cpu_model() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def main(argv=None) -> None:
     args = parse(argv)
     if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
@@ -84,6 +73,7 @@ def main(argv=None) -> None:
 
     import reference_numpy
     from jaxmvd import Config, train
+    from jaxmvd.output import cpu_model
 
     key = jax.random.key(0)
     devices = jax.devices()

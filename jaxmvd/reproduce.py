@@ -119,7 +119,8 @@ def reproduction_md(cells: dict, *, seed: int, command: list, total_wall: float,
         f"- Ours: {machine['cpu_model']}, {machine['cpu_count']} logical CPUs "
         f"({machine['usable_cpus']} usable by this process), {machine['platform']}, "
         f"Python {machine['python']}, jax {vers['jax']}, jaxlib {vers['jaxlib']}, "
-        f"jaxmvd {vers['jaxmvd']}, device {dev['name']} ({dev['platform']}).",
+        f"jaxmvd {vers['jaxmvd']}, {dev['count']} {dev['platform']} device(s), the runs "
+        f"sharded over them.",
         f"- Paper: {PAPER_MACHINE}.",
         "",
         "## Figures", "",
