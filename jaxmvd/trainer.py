@@ -101,6 +101,9 @@ class Result:
 # ----------------------------------------------------------------------------------------------
 def _env_spec(env, cfg: Config):
     base = getattr(env, "unwrapped", env)
+    if not all(hasattr(env, name) for name in ("reset", "step", "action_size")):
+        raise ValueError(f"env={type(env).__name__} is not a brax Env: it needs reset, step and "
+                         "action_size")
     if env.action_size != 1:
         raise ValueError(f"env action_size={env.action_size}; the Gaussian policy here needs 1")
     low = getattr(base, "observation_low", None)
@@ -131,6 +134,8 @@ def _env_spec(env, cfg: Config):
 def check(cfg: Config, env=None):
     """Every check `train` makes before compiling (config values, env interface, memory); returns
     the env. Raises ValueError with a one-line message naming the bad value."""
+    if not isinstance(cfg, Config):
+        raise TypeError(f"cfg must be a jaxmvd.Config, got {type(cfg).__name__}")
     cfg.validate()
     if env is None:
         import envs
@@ -162,10 +167,17 @@ def _step_size(lr, signal, phi_norm, max_grad_norm):
 
 
 def _root_key(key):
-    key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
-    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
-        return key
-    return jax.random.wrap_key_data(key)
+    """A typed key from a typed key, a legacy PRNGKey (uint32, shape (2,)) or an int seed."""
+    if isinstance(key, (int, np.integer)) and not isinstance(key, bool):
+        return jax.random.key(int(key))
+    arr = key if isinstance(key, jax.Array) else np.asarray(key) if isinstance(
+        key, (np.ndarray, list, tuple)) else None
+    if arr is not None and jnp.issubdtype(arr.dtype, jax.dtypes.prng_key) and arr.shape == ():
+        return arr
+    if arr is not None and arr.dtype == np.uint32 and arr.shape == (2,):
+        return jax.random.wrap_key_data(jnp.asarray(arr))
+    raise ValueError(f"key={key!r} must be a jax.random.key(seed), a jax.random.PRNGKey(seed) "
+                     "or an int seed")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -355,7 +367,7 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
           callback: Optional[Callable[[dict], Any]] = None, devices=None) -> Result:
     """Train cfg.num_seeds x cfg.num_repeats independent runs of AC-SF / AC-MVD.
 
-    key: a `jax.random.key` or legacy `PRNGKey`. env: any brax `Env` with action_size 1 and
+    key: a `jax.random.key`, a legacy `PRNGKey` or an int seed. env: any brax `Env` with action_size 1 and
     observation bounds (default `envs.make(cfg.env)`). chunk_epochs: run the epochs in jitted
     chunks of this size (the results do not depend on it), calling `callback(progress)` after
     each with epochs_done, epochs, mean_return (latest epoch, over runs) and elapsed seconds.
@@ -364,10 +376,14 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     Results do not depend on the devices.
     """
     env = check(cfg, env)
+    _root_key(key)
+    if chunk_epochs is not None and (isinstance(chunk_epochs, bool) or not isinstance(
+            chunk_epochs, (int, np.integer)) or chunk_epochs < 1):
+        raise ValueError(f"chunk_epochs={chunk_epochs!r} must be an integer >= 1")
+    if devices is not None and len(list(devices)) == 0:
+        raise ValueError("devices=[] must name at least one device")
     runner = _Run(cfg, env)
     chunk = cfg.epochs if chunk_epochs is None else int(chunk_epochs)
-    if chunk < 1:
-        raise ValueError(f"chunk_epochs={chunk_epochs!r} must be an integer >= 1")
     chunk = min(chunk, cfg.epochs)
 
     n = cfg.num_runs
