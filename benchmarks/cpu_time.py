@@ -69,7 +69,6 @@ def main(argv=None) -> None:
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import jax
     import jax.numpy as jnp
-    import numpy as np
 
     import reference_numpy
     from jaxmvd import Config, train

@@ -27,7 +27,8 @@ class Config:
     env: an `envs.make` name. estimator: one of `jaxmvd.estimators.ESTIMATORS`.
     num_seeds x num_repeats independent runs (keys: `fold_in(fold_in(key, seed), repeat)`).
     epochs: training episodes. episode_length: None = the env's registered time limit.
-    max_grad_norm: None, or clip each actor and critic update to this global norm (optax).
+    max_grad_norm: None, or clip each actor and critic update to this global norm (optax's
+      clip_by_global_norm, in closed form for the rank-one updates).
     sigma_init, sigma_final: the policy's standard deviation at the first and last epoch;
       sigma_schedule "std" anneals sigma linearly per epoch, "variance" anneals sigma^2 linearly.
     rbf_per_dim, rbf_width: RBF centres per observation dimension and kernel width sigma_r.

@@ -10,7 +10,7 @@ length n, the per-dimension factors g_k(z_k) = exp(-(z_k - linspace(-1, 1, n))^2
 
     phi(s) = kappa * g_1 (x) g_2 (x) ... (x) g_d,   kappa = 1 / (sigma_r sqrt(2 pi)).
 
-A linear function w . phi(s) is then a contraction of the weight tensor of shape (n,) * d with
+A linear function w . phi(s) is then a contraction of the weight tensor (n entries per axis) with
 the d factors, and the rank-one update w += alpha phi(s) an outer product: the n^d-vector phi is
 never built by evaluating n^d exponentials. `dense` is the direct formula, for tests.
 
@@ -72,6 +72,12 @@ class RBF:
         g = jnp.exp(-((z[:, None] - centres[None, :]) ** 2) / (2.0 * self.width**2))
         return jnp.pad(g, ((0, 0), (0, self.padded - self.per_dim)))
 
+    def _per_axis(self, g):
+        """The factors as the weight tensor's axes see them: the first d - 1 cut to n entries,
+        the last kept at its padded length m. g: (..., d, m) -> a list of d arrays."""
+        return [g[..., k, :] if k == self.dim - 1 else g[..., k, : self.per_dim]
+                for k in range(self.dim)]
+
     def dot(self, w, g):
         """w . phi(s) for phi given by its factors g (d, m)."""
         return self.dot_many(w, g[None])[0]
@@ -82,18 +88,17 @@ class RBF:
         The first axis is contracted first: measured on the CPU, that is faster than starting
         from the last (12.9 against 15.6 ms per epoch of Pendulum MVD, 30 runs).
         """
-        n = self.per_dim
-        out = jnp.einsum("a...,ka->k...", w, gs[:, 0, :n] if self.dim > 1 else gs[:, 0])
-        for k in range(1, self.dim):
-            g_k = gs[:, k] if k == self.dim - 1 else gs[:, k, :n]
+        first, *rest = self._per_axis(gs)
+        out = jnp.einsum("a...,ka->k...", w, first)
+        for g_k in rest:
             out = jnp.einsum("kb...,kb->k...", out, g_k)
         return self.kappa * out
 
     def outer(self, g):
         """phi(s) as a tensor of self.shape, from its factors."""
-        out = g[0, : self.per_dim]
-        for k in range(1, self.dim):
-            out = out[..., None] * (g[k] if k == self.dim - 1 else g[k, : self.per_dim])
+        out, *rest = self._per_axis(g)
+        for g_k in rest:
+            out = out[..., None] * g_k
         return self.kappa * out
 
     def kernel(self, g1, g2):
@@ -107,10 +112,9 @@ class RBF:
     def outer_sum(self, coef, gs):
         """sum_i coef_i phi(s_i) as a tensor of self.shape: a rank-k update as one contraction
         (einsum picks the order; measured faster than a fixed matmul: 11.9 -> 10.6 ms/epoch)."""
-        n, axes = self.per_dim, "abcdefgh"[: self.dim]
-        factors = [gs[:, k] if k == self.dim - 1 else gs[:, k, :n] for k in range(self.dim)]
+        axes = "abcdefgh"[: self.dim]
         spec = "j," + ",".join(f"j{a}" for a in axes) + "->" + axes
-        return self.kappa * jnp.einsum(spec, coef, *factors)
+        return self.kappa * jnp.einsum(spec, coef, *self._per_axis(gs))
 
     def norm(self, g):
         """||phi(s)||, from the factors."""

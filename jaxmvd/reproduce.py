@@ -21,10 +21,9 @@ from pathlib import Path
 
 from jaxmvd.config import Config
 from jaxmvd.plots import env_label, runs_text
-from jaxmvd.run import (Parser, UsageError, add_common_flags, add_config_flags, check_args,
-                        check_config, check_out, default_out, interrupted_exit, make_config,
-                        quiet_nan_statistics, terminate_as_interrupt, train_cells, usage_exit,
-                        use_all_cores)
+from jaxmvd.run import (Parser, UsageError, check_args, check_config, check_out, command_parser,
+                        default_out, interrupted_exit, make_config, quiet_nan_statistics,
+                        terminate_as_interrupt, train_cells, usage_exit, use_all_cores)
 
 ENVS = ("pendulum", "mountaincar")
 PAPER_ESTIMATORS = ("sf", "mvd")
@@ -41,19 +40,14 @@ ENV_TITLES = {"pendulum": "Pendulum", "mountaincar": "MountainCar"}
 
 
 def build_parser() -> Parser:
-    parser = Parser(
-        prog="python -m jaxmvd.reproduce", allow_abbrev=False,
-        description="Reproduce the paper's Table 2 and Figures 1-4: Pendulum and MountainCar, "
-                    "SF and MVD, with the paper preset (each flag below overrides it).",
-        epilog="Writes REPRODUCTION.md, fig1..fig4 PNGs, summary.json and one jaxmvd.run "
-               "folder per environment. Exit status 2: usage error; 130: interrupted "
-               "(nothing written).")
-    add_config_flags(parser, exclude=("env", "estimator"))
-    add_common_flags(parser)
-    parser.add_argument("--out", default=None, metavar="DIR",
-                        help="output folder, which must not exist "
-                             "(default: runs/reproduce-<time>)")
-    return parser
+    return command_parser(
+        "python -m jaxmvd.reproduce",
+        "Reproduce the paper's Table 2 and Figures 1-4: Pendulum and MountainCar, "
+        "SF and MVD, with the paper preset (each flag below overrides it).",
+        "Writes REPRODUCTION.md, fig1..fig4 PNGs, summary.json and one jaxmvd.run "
+        "folder per environment. Exit status 2: usage error; 130: interrupted "
+        "(nothing written).",
+        "runs/reproduce-<time>", exclude=("env", "estimator"))
 
 
 def _deviations(cfg: Config, env: str) -> dict:

@@ -390,21 +390,28 @@ def interrupted_exit(prog: str, err: KeyboardInterrupt) -> int:
 # ----------------------------------------------------------------------------------------------
 # main
 # ----------------------------------------------------------------------------------------------
-def build_parser() -> Parser:
-    parser = Parser(
-        prog="python -m jaxmvd.run", allow_abbrev=False,
-        description="Train the paper's actor-critic on one environment with one or more "
-                    "actor-gradient estimators and write an output folder.",
-        epilog="Output folder: config.json, results.npz, summary.json, returns.png, "
-               "grad_variance.png (see jaxmvd.output; with several estimators the npz keys are "
-               "prefixed 'sf/', 'mvd/', ... and summary.json maps estimator -> summary). "
-               "Exit status 2: usage error; 130: interrupted (nothing written).")
-    add_config_flags(parser)
+def command_parser(prog: str, description: str, epilog: str, out_default: str,
+                   exclude=()) -> Parser:
+    """The flags jaxmvd.run and jaxmvd.reproduce share: every Config field (less `exclude`),
+    --preset, --seed, --chunk-epochs and --out."""
+    parser = Parser(prog=prog, allow_abbrev=False, description=description, epilog=epilog)
+    add_config_flags(parser, exclude=exclude)
     add_common_flags(parser)
     parser.add_argument("--out", default=None, metavar="DIR",
-                        help="output folder, which must not exist "
-                             "(default: runs/<env>-<estimators>-<time>)")
+                        help=f"output folder, which must not exist (default: {out_default})")
     return parser
+
+
+def build_parser() -> Parser:
+    return command_parser(
+        "python -m jaxmvd.run",
+        "Train the paper's actor-critic on one environment with one or more "
+        "actor-gradient estimators and write an output folder.",
+        "Output folder: config.json, results.npz, summary.json, returns.png, "
+        "grad_variance.png (see jaxmvd.output; with several estimators the npz keys are "
+        "prefixed 'sf/', 'mvd/', ... and summary.json maps estimator -> summary). "
+        "Exit status 2: usage error; 130: interrupted (nothing written).",
+        "runs/<env>-<estimators>-<time>")
 
 
 def use_all_cores() -> None:

@@ -367,8 +367,8 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
           callback: Optional[Callable[[dict], Any]] = None, devices=None) -> Result:
     """Train cfg.num_seeds x cfg.num_repeats independent runs of AC-SF / AC-MVD.
 
-    key: a `jax.random.key`, a legacy `PRNGKey` or an int seed. env: any brax `Env` with action_size 1 and
-    observation bounds (default `envs.make(cfg.env)`). chunk_epochs: run the epochs in jitted
+    key: a `jax.random.key`, a legacy `PRNGKey` or an int seed. env: any brax `Env` with
+    action_size 1 and observation bounds (default `envs.make(cfg.env)`). chunk_epochs: run the epochs in jitted
     chunks of this size (the results do not depend on it), calling `callback(progress)` after
     each with epochs_done, epochs, mean_return (latest epoch, over runs) and elapsed seconds.
     devices: the runs axis is sharded over these (default: all of `jax.devices()`); when the
@@ -387,7 +387,7 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     chunk = min(chunk, cfg.epochs)
 
     n = cfg.num_runs
-    rbf = RBF(runner.low, runner.high, cfg.rbf_per_dim, cfg.rbf_width, lane=LANE)
+    rbf = runner.rbf(cfg)
     mesh, n_pad = _runs_mesh(devices, n)
     runs, everywhere = NamedSharding(mesh, P("runs")), NamedSharding(mesh, P())
     keys = run_keys(key, cfg.num_seeds, cfg.num_repeats)
