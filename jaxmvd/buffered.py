@@ -7,7 +7,7 @@ as (c_j, factors of s_j) costs 2 + d*m numbers each, and a value is still exact:
     w . phi(x) = base . phi(x) + sum_j c_j phi(s_j) . phi(x),
 
 where phi(s_j) . phi(x) is a product of d short dot products (`RBF.kernel_matrix`). Every K steps
-the K updates are added to the base in one matrix product (`flush`).
+the K updates are added to the base in one pass over it (`flush`).
 """
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ class BufferedWeights:
 
     def flush(self, rbf: RBF):
         """The weight tensor with every buffered update applied."""
-        return self.base + rbf.outer_sum(self.coef, self.g)
+        return rbf.add_outer_sum(self.base, self.coef, self.g)
 
 
 jax.tree_util.register_dataclass(BufferedWeights, data_fields=["base", "g", "coef"], meta_fields=[])

@@ -242,3 +242,22 @@ def test_lane_padding_changes_nothing(case, lane):
     many = np.asarray(rbf.dot_many(w, jnp.stack(gs)))
     single = np.array([float(rbf.dot(w, g)) for g in gs])
     np.testing.assert_allclose(many, single, rtol=1e-4, atol=1e-5 * float(np.abs(single).max()))
+
+
+@pytest.mark.parametrize("case", CASES, ids=IDS)
+def test_add_outer_sum_is_the_rank_k_update(case):
+    """add_outer_sum(w, c, gs) = w + sum_j c_j phi(s_j), checked in the dense n^d layout against
+    Appendix A (the buffered weights flush with it), with padding entries left untouched."""
+    low, high, n, width = case
+    rbf = RBF(low, high, n, width, lane=8)
+    rng = np.random.default_rng(11)
+    obs = observations(low, high, 11, count=3)[:5]
+    coef = rng.normal(size=len(obs)).astype(np.float32)
+    w = jnp.asarray(rng.normal(size=rbf.shape), jnp.float32)
+    gs = jnp.stack([rbf.factors(jnp.asarray(o)) for o in obs])
+    got = np.asarray(rbf.add_outer_sum(w, jnp.asarray(coef), gs))
+    want = np.asarray(rbf.unpad(w), np.float64) + sum(
+        c * appendix_a(o, low, high, n, width) for c, o in zip(coef, obs))
+    np.testing.assert_allclose(np.asarray(rbf.unpad(jnp.asarray(got))), want, rtol=1e-4,
+                               atol=1e-5 * scale_of(want))
+    np.testing.assert_array_equal(got[..., n:], np.asarray(w)[..., n:])
