@@ -30,9 +30,12 @@ class BufferedWeights:
         return cls(base, jnp.zeros((block, rbf.dim, rbf.padded), base.dtype),
                    jnp.zeros((block,), base.dtype))
 
-    def values(self, rbf: RBF, gs):
-        """w . phi(x_q) for the factors gs (Q, d, m) of Q states, shape (Q,)."""
-        return rbf.dot_many(self.base, gs) + self.coef @ rbf.kernel_matrix(self.g, gs)
+    def values(self, rbf: RBF, gs, kernels=None):
+        """w . phi(x_q) for the factors gs (Q, d, m) of Q states, shape (Q,). kernels: the
+        (K, Q) matrix phi(s_j) . phi(x_q) of the buffered states, when the caller has it."""
+        if kernels is None:
+            kernels = rbf.kernel_matrix(self.g, gs)
+        return rbf.dot_many(self.base, gs) + self.coef @ kernels
 
     def add(self, slot, c, g) -> "BufferedWeights":
         """Record w <- w + c phi(s) in buffer slot `slot` (which must be empty)."""

@@ -220,16 +220,16 @@ class _Run:
         """One time step of Algorithm 1 (sf*) or Algorithm 2 (mvd*), or the pathwise variant.
 
         Carried: theta and eta as `BufferedWeights` (the step's rank-one updates go into buffer
-        slot `slot`), the State s_t, its RBF factors g and v = V_eta(s_t). A value under the
-        updated critic is the old value plus c_eta phi(s_t) . phi(x) (`rbf.kernel`). The executed
-        action and the MVD's a+ and a- are one vmapped env.step from s_t, and their next states
-        are valued in one pass over the critic.
+        slot `slot`), the State s_t, its RBF factors g, mu = theta . phi(s_t) and
+        v = V_eta(s_t). The executed action and the MVD's a+ and a- are one vmapped env.step
+        from s_t. One kernel matrix, phi(x) . phi(s') for x the buffered states and s_t and s'
+        the next states, serves every value this step needs: a value under the updated weights
+        is the old value plus c phi(s_t) . phi(s').
         """
-        theta, eta, state, g, v, alive, ret = carry
+        theta, eta, state, g, mu, v, alive, ret = carry
         t, slot, eps, w = xs                    # the step's random numbers, drawn up front
         alive = alive * (t < self.length)       # steps that pad the last block do nothing
         kind = cfg.estimator
-        mu = theta.values(rbf, g[None])[0]
         phi_norm = rbf.norm(g)                  # grad_theta g(s_t) = grad_eta V(s_t) = phi(s_t)
 
         # Sample action a_t from pi; for MVD also compute a+, a- with a common random number.
@@ -240,14 +240,16 @@ class _Run:
         # Execute them in env from s_t: observe s_{t+1}, r_{t+1} (and s+-, r+-).
         nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions[:, None])
         g_next = jax.vmap(rbf.factors)(nxt.obs)
-        v_next = eta.values(rbf, g_next)        # V(s_{t+1}) (and V(s+-)) under the old critic
+        # theta.g and eta.g hold the same states; the last row is s_t, next into the buffers.
+        k_all = rbf.kernel_matrix(jnp.concatenate([eta.g, g[None]]), g_next)
+        k_buf, k_next = k_all[:-1], k_all[-1]   # phi(s_j) . phi(s'), phi(s_t) . phi(s')
+        v_next = eta.values(rbf, g_next, k_buf)  # V(s_{t+1}) (and V(s+-)) under the old critic
         keep = self.continuation(cfg, nxt.done, t)
         q = nxt.reward + cfg.gamma * keep * v_next   # Q(s_t, a) = r + gamma V(s')
         delta = q[0] - v                        # TD error
 
         # Critic update: eta <- eta + eps delta grad_eta V(s_t).
         c_eta = _step_size(cfg.critic_lr, alive * delta, phi_norm, cfg.max_grad_norm)
-        k_next = rbf.kernel_matrix(g[None], g_next)[0]   # phi(s_t) . phi(s')
 
         # Actor update: theta <- theta + eps [d/dmu Q-estimate] grad_theta g(s_t, theta).
         branch_step = c_eta if cfg.critic_first else 0.0
@@ -263,13 +265,15 @@ class _Run:
         signal = signal * self.actor_scale(cfg, sigma)
         c_theta = _step_size(cfg.actor_lr, alive * signal, phi_norm, cfg.max_grad_norm)
 
+        # theta . phi(s_{t+1}) and V(s_{t+1}) under the updated weights, for the next step.
+        mu = theta.values(rbf, g_next[:1], k_buf[:, :1])[0] + c_theta * k_next[0]
+        v = v_next[0] + c_eta * k_next[0]
         eta = eta.add(slot, c_eta, g)           # eta += c_eta phi(s_t)
         theta = theta.add(slot, c_theta, g)     # theta += c_theta phi(s_t)
         nxt = jax.tree.map(lambda x: x[0], nxt)
-        v = v_next[0] + c_eta * k_next[0]       # V(s_{t+1}) under the updated critic
         ret = ret + alive * nxt.reward
         alive = alive * (1.0 - nxt.done)        # a terminated episode stops learning
-        return (theta, eta, nxt, g_next[0], v, alive, ret), None
+        return (theta, eta, nxt, g_next[0], mu, v, alive, ret), None
 
     def episode(self, cfg, rbf, sigma, theta, eta, state, key):
         """for t in episode length: the steps, in blocks of BLOCK whose updates are buffered."""
@@ -299,7 +303,7 @@ class _Run:
 
         zero = jnp.zeros((), jnp.float32)
         g = rbf.factors(state.obs)
-        init = (0, theta, eta, state, g, rbf.dot(eta, g), zero + 1.0, zero)
+        init = (0, theta, eta, state, g, rbf.dot(theta, g), rbf.dot(eta, g), zero + 1.0, zero)
         _, theta, eta, *_, ret = jax.lax.while_loop(running, block, init)
         return theta, eta, ret
 
