@@ -2,12 +2,15 @@
 
 Every actor and critic update of Algorithms 1 and 2 is rank one, w <- w + c phi(s_t). Writing it
 into the n^d-entry tensor at every step costs a full pass over memory; keeping the last K updates
-as (c_j, factors of s_j) costs 2 + d*m numbers each, and a value is still exact:
+as (c_j, factors of s_j) costs 1 + d*m numbers each, and a value is still exact:
 
     w . phi(x) = base . phi(x) + sum_j c_j phi(s_j) . phi(x),
 
 where phi(s_j) . phi(x) is a product of d short dot products (`RBF.kernel_matrix`). Every K steps
 the K updates are added to the base in one pass over it (`flush`).
+
+The actor and the critic are updated at the same states s_t, so one buffer of factors serves
+several weight tensors (`bases`), each with its own column of coefficients.
 """
 from __future__ import annotations
 
@@ -21,29 +24,39 @@ from jaxmvd.features import RBF
 
 @dataclasses.dataclass(frozen=True)
 class BufferedWeights:
-    base: jax.Array    # the weight tensor, shape rbf.shape
+    bases: tuple       # P weight tensors, each of shape rbf.shape
     g: jax.Array       # factors of the states of the buffered updates, (K, d, m)
-    coef: jax.Array    # their coefficients c_j, (K,); 0 for an empty slot
+    coef: jax.Array    # their coefficients c_j for each tensor, (K, P); 0 for an empty slot
 
     @classmethod
-    def start(cls, base, rbf: RBF, block: int) -> "BufferedWeights":
-        return cls(base, jnp.zeros((block, rbf.dim, rbf.padded), base.dtype),
-                   jnp.zeros((block,), base.dtype))
+    def start(cls, bases, rbf: RBF, block: int) -> "BufferedWeights":
+        bases = tuple(bases)
+        dtype = bases[0].dtype
+        return cls(bases, jnp.zeros((block, rbf.dim, rbf.padded), dtype),
+                   jnp.zeros((block, len(bases)), dtype))
 
-    def values(self, rbf: RBF, gs, kernels=None):
-        """w . phi(x_q) for the factors gs (Q, d, m) of Q states, shape (Q,). kernels: the
-        (K, Q) matrix phi(s_j) . phi(x_q) of the buffered states, when the caller has it."""
+    def kernels(self, rbf: RBF, gs):
+        """phi(s_j) . phi(x_q) for the buffered states s_j and the factors gs (Q, d, m): (K, Q)."""
+        return rbf.kernel_matrix(self.g, gs)
+
+    def values(self, rbf: RBF, i: int, gs, kernels=None):
+        """bases[i] . phi(x_q) for the factors gs (Q, d, m) of Q states, shape (Q,). kernels:
+        `self.kernels(rbf, gs)`, when the caller has it."""
         if kernels is None:
-            kernels = rbf.kernel_matrix(self.g, gs)
-        return rbf.dot_many(self.base, gs) + self.coef @ kernels
+            kernels = self.kernels(rbf, gs)
+        return rbf.dot_many(self.bases[i], gs) + self.coef[:, i] @ kernels
 
-    def add(self, slot, c, g) -> "BufferedWeights":
-        """Record w <- w + c phi(s) in buffer slot `slot` (which must be empty)."""
-        return dataclasses.replace(self, g=self.g.at[slot].set(g), coef=self.coef.at[slot].set(c))
+    def add(self, slot, coefs, g) -> "BufferedWeights":
+        """Record bases[i] <- bases[i] + coefs[i] phi(s) in buffer slot `slot` (which must be
+        empty), for every i."""
+        return dataclasses.replace(self, g=self.g.at[slot].set(g),
+                                   coef=self.coef.at[slot].set(jnp.stack(coefs)))
 
-    def flush(self, rbf: RBF):
-        """The weight tensor with every buffered update applied."""
-        return rbf.add_outer_sum(self.base, self.coef, self.g)
+    def flush(self, rbf: RBF) -> tuple:
+        """The weight tensors with every buffered update applied."""
+        return tuple(rbf.add_outer_sum(b, self.coef[:, i], self.g)
+                     for i, b in enumerate(self.bases))
 
 
-jax.tree_util.register_dataclass(BufferedWeights, data_fields=["base", "g", "coef"], meta_fields=[])
+jax.tree_util.register_dataclass(BufferedWeights, data_fields=["bases", "g", "coef"],
+                                 meta_fields=[])

@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -123,6 +124,8 @@ class RBF:
         for g_k in lead:                                  # (K, n, ..., n)
             head = head[..., None] * g_k.reshape(g_k.shape[:1] + (1,) * (head.ndim - 1)
                                                  + g_k.shape[1:])
+        # Materialise head: fused into the loop below, it would be recomputed for every entry.
+        head = jax.lax.optimization_barrier(head)
         for j in range(coef.shape[0]):
             w = w + head[j][..., None] * last[j]
         return w

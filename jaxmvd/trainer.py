@@ -34,6 +34,8 @@ from jaxmvd.stats import per_unit, t_ci95
 LANE = 8
 # Steps whose rank-one updates are buffered before they are written into the weights.
 BLOCK = 8
+# Index of the actor's (theta) and the critic's (eta) weights in the BufferedWeights.
+ACTOR, CRITIC = 0, 1
 
 
 # ----------------------------------------------------------------------------------------------
@@ -219,15 +221,15 @@ class _Run:
     def step(self, cfg, rbf, sigma, carry, xs):
         """One time step of Algorithm 1 (sf*) or Algorithm 2 (mvd*), or the pathwise variant.
 
-        Carried: theta and eta as `BufferedWeights` (the step's rank-one updates go into buffer
-        slot `slot`), the State s_t, its RBF factors g, mu = theta . phi(s_t) and
+        Carried: theta and eta as one `BufferedWeights` w (the step's rank-one updates go into
+        buffer slot `slot`), the State s_t, its RBF factors g, mu = theta . phi(s_t) and
         v = V_eta(s_t). The executed action and the MVD's a+ and a- are one vmapped env.step
         from s_t. One kernel matrix, phi(x) . phi(s') for x the buffered states and s_t and s'
         the next states, serves every value this step needs: a value under the updated weights
         is the old value plus c phi(s_t) . phi(s').
         """
-        theta, eta, state, g, mu, v, alive, ret = carry
-        t, slot, eps, w = xs                    # the step's random numbers, drawn up front
+        w, state, g, mu, v, alive, ret = carry
+        t, slot, eps, weib = xs                 # the step's random numbers, drawn up front
         alive = alive * (t < self.length)       # steps that pad the last block do nothing
         kind = cfg.estimator
         phi_norm = rbf.norm(g)                  # grad_theta g(s_t) = grad_eta V(s_t) = phi(s_t)
@@ -236,14 +238,14 @@ class _Run:
         a = est.gaussian_action(mu, sigma, eps)
         actions = a[None]
         if kind in est.MVD_KINDS:
-            actions = jnp.concatenate([actions, est.mvd_actions(mu, sigma, w)])
+            actions = jnp.concatenate([actions, est.mvd_actions(mu, sigma, weib)])
         # Execute them in env from s_t: observe s_{t+1}, r_{t+1} (and s+-, r+-).
         nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions[:, None])
         g_next = jax.vmap(rbf.factors)(nxt.obs)
-        # theta.g and eta.g hold the same states; the last row is s_t, next into the buffers.
-        k_all = rbf.kernel_matrix(jnp.concatenate([eta.g, g[None]]), g_next)
+        # The buffered states and, in the last row, s_t (next into the buffer).
+        k_all = rbf.kernel_matrix(jnp.concatenate([w.g, g[None]]), g_next)
         k_buf, k_next = k_all[:-1], k_all[-1]   # phi(s_j) . phi(s'), phi(s_t) . phi(s')
-        v_next = eta.values(rbf, g_next, k_buf)  # V(s_{t+1}) (and V(s+-)) under the old critic
+        v_next = w.values(rbf, CRITIC, g_next, k_buf)  # V(s_{t+1}) (and V(s+-)), old critic
         keep = self.continuation(cfg, nxt.done, t)
         q = nxt.reward + cfg.gamma * keep * v_next   # Q(s_t, a) = r + gamma V(s')
         delta = q[0] - v                        # TD error
@@ -259,21 +261,20 @@ class _Run:
             q_pm = q[1:] + cfg.gamma * keep[1:] * branch_step * k_next[1:]
             signal = est.measure_valued(q_pm[0], q_pm[1], sigma)
         else:                                   # pathwise: dQ/da at a_t
-            value = lambda gn: (eta.values(rbf, gn[None])[0]  # noqa: E731
+            value = lambda gn: (w.values(rbf, CRITIC, gn[None])[0]  # noqa: E731
                                 + branch_step * rbf.kernel(g, gn))
             signal = jax.grad(self.q_hat(cfg, rbf, value, state, t))(a)
         signal = signal * self.actor_scale(cfg, sigma)
         c_theta = _step_size(cfg.actor_lr, alive * signal, phi_norm, cfg.max_grad_norm)
 
         # theta . phi(s_{t+1}) and V(s_{t+1}) under the updated weights, for the next step.
-        mu = theta.values(rbf, g_next[:1], k_buf[:, :1])[0] + c_theta * k_next[0]
+        mu = w.values(rbf, ACTOR, g_next[:1], k_buf[:, :1])[0] + c_theta * k_next[0]
         v = v_next[0] + c_eta * k_next[0]
-        eta = eta.add(slot, c_eta, g)           # eta += c_eta phi(s_t)
-        theta = theta.add(slot, c_theta, g)     # theta += c_theta phi(s_t)
+        w = w.add(slot, (c_theta, c_eta), g)    # theta += c_theta phi(s_t), eta += c_eta phi(s_t)
         nxt = jax.tree.map(lambda x: x[0], nxt)
         ret = ret + alive * nxt.reward
         alive = alive * (1.0 - nxt.done)        # a terminated episode stops learning
-        return (theta, eta, nxt, g_next[0], mu, v, alive, ret), None
+        return (w, nxt, g_next[0], mu, v, alive, ret), None
 
     def episode(self, cfg, rbf, sigma, theta, eta, state, key):
         """for t in episode length: the steps, in blocks of BLOCK whose updates are buffered."""
@@ -288,14 +289,13 @@ class _Run:
 
         def block(carry):
             b, theta, eta, *rest = carry
-            theta = BufferedWeights.start(theta, rbf, BLOCK)
-            eta = BufferedWeights.start(eta, rbf, BLOCK)
+            w = BufferedWeights.start((theta, eta), rbf, BLOCK)
             block_xs = jax.tree.map(lambda x: jax.lax.dynamic_index_in_dim(x, b, keepdims=False),
                                     xs)
             carry, _ = jax.lax.scan(lambda c, x: self.step(cfg, rbf, sigma, c, x),
-                                    (theta, eta, *rest), block_xs)
-            theta, eta, *rest = carry
-            return (b + 1, theta.flush(rbf), eta.flush(rbf), *rest)
+                                    (w, *rest), block_xs)
+            w, *rest = carry
+            return (b + 1, *w.flush(rbf), *rest)
 
         def running(carry):                     # stop once the episode has terminated
             b, *_, alive, _ = carry
