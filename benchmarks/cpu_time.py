@@ -8,8 +8,12 @@ For each of the paper's four Table-2 cells (paper preset) it measures, through t
   and epoch, and the compile time apart;
 - the NumPy + gymnasium reference (`benchmarks/reference_numpy.py`, one run) per epoch, over
   `--reference-epochs` epochs (MountainCar's episodes end at the flag, so a short reference run
-  would overstate its time per epoch);
-- the ratio reference / ours per run-epoch.
+  would overstate its time per epoch). Its epoch does what the trainer's does: the variance
+  probe, the training episode and the evaluation episode; the training episode's share is
+  reported apart;
+- the ratio reference / ours per run-epoch: wall time for the same work (the target), wall time
+  of the reference's training episodes alone against ours for the whole epoch (a lower bound),
+  and CPU time (ours uses every core, the reference one).
 Then, for Pendulum MVD, the time per run-epoch against the number of runs (1, 10, 30, 100, 300),
 and the arithmetic rate the trainer achieves (its multiply-adds per step, counted from the
 algorithm) beside a large jitted float32 matmul's on the same machine.
@@ -100,14 +104,20 @@ def main(argv=None) -> None:
         cells.append(dict(env=env, estimator=est, one_run=one, runs30=full,
                           reference_s_per_epoch=ref["s_per_epoch"],
                           reference_cpu_s_per_epoch=ref["cpu_s_per_epoch"],
+                          reference_train_s_per_epoch=ref["train_s_per_epoch"],
+                          reference_part_s_per_epoch={k: v / ref["epochs"] for k, v in
+                                                      ref["part_wall_s"].items()},
                           reference_epochs=args.reference_epochs, speedup_vs_reference=ratio,
+                          speedup_train_only=ref["train_s_per_epoch"]
+                          / full["wall_s_per_run_epoch"],
+                          speedup_cpu=ref["cpu_s_per_epoch"] / full["cpu_s_per_run_epoch"],
                           paper_cpu_s_per_run=PAPER_CPU_S[(env, est)]))
         print(f"{env:11s} {est:3s}  1 run {one['wall_s_per_epoch'] * 1e3:7.3f} ms/epoch   "
               f"30 runs {full['wall_s_per_epoch'] * 1e3:7.2f} ms/epoch "
               f"({full['wall_s_per_run_epoch'] * 1e3:6.3f} ms/run-epoch, whole cell "
               f"{full['wall_s'] + full['compile_s']:5.1f} s incl. {full['compile_s']:.1f} s "
-              f"compile)   NumPy {ref['s_per_epoch'] * 1e3:6.2f} ms/epoch   x{ratio:6.1f}",
-              flush=True)
+              f"compile)   NumPy {ref['s_per_epoch'] * 1e3:6.2f} ms/epoch "
+              f"({ref['train_s_per_epoch'] * 1e3:.2f} training)   x{ratio:6.1f}", flush=True)
 
     scaling = []
     for n in args.runs:
@@ -135,10 +145,24 @@ def main(argv=None) -> None:
     print(f"arithmetic: trainer {trainer_gflops:.1f} GFLOP/s (at {best['runs']} runs) vs "
           f"a 2048x2048 float32 matmul {matmul_gflops:.1f} GFLOP/s", flush=True)
 
+    pmvd = next(c for c in cells if (c["env"], c["estimator"]) == ("pendulum", "mvd"))
+    targets = [
+        ("Pendulum MVD cell (30 runs x 500 epochs) in at most 15 s wall, incl. compile",
+         pmvd["runs30"]["wall_s"] + pmvd["runs30"]["compile_s"], 15.0, "s", "<="),
+        ("Pendulum MVD at least 100x the NumPy reference per run-epoch (wall, same work)",
+         pmvd["speedup_vs_reference"], 100.0, "x", ">="),
+        ("All four cells (30 runs each) in at most 60 s together", total_wall, 60.0, "s", "<="),
+    ]
+    targets = [dict(target=name, value=value, limit=limit, unit=unit,
+                    met=bool(value <= limit if op == "<=" else value >= limit))
+               for name, value, limit, unit, op in targets]
+    if args.epochs != 500:
+        for t in targets:
+            t["met"] = None  # the targets are stated for 500 epochs
     out = dict(machine=dict(cpu=cpu_model(), cores=os.cpu_count(), jax=jax.__version__,
                             devices=len(devices), platform=devices[0].platform),
                epochs=args.epochs, cells=cells, scaling=scaling,
-               all_cells_wall_s=total_wall,
+               all_cells_wall_s=total_wall, targets=targets,
                arithmetic=dict(trainer_gflops=trainer_gflops, matmul_gflops=matmul_gflops,
                                macs_per_run_step=macs_per_step))
     md = markdown(out)
@@ -159,8 +183,9 @@ def markdown(out) -> str:
              "",
              "| cell | 1 run: ms/epoch (wall / CPU) | 30 runs: ms/epoch (wall / CPU) | "
              "30 runs: ms per run-epoch | compile s | whole cell s (30 runs, incl. compile) | "
-             "NumPy ref ms/epoch | speed-up per run-epoch |",
-             "|---|---|---|---|---|---|---|---|"]
+             "NumPy ref ms/epoch (training episode) | speed-up per run-epoch: wall, same work "
+             "(training only) | speed-up: CPU time |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for c in out["cells"]:
         o, f = c["one_run"], c["runs30"]
         lines.append(
@@ -168,8 +193,19 @@ def markdown(out) -> str:
             f"{o['cpu_s_per_epoch'] * 1e3:.3f} | {f['wall_s_per_epoch'] * 1e3:.2f} / "
             f"{f['cpu_s_per_epoch'] * 1e3:.2f} | {f['wall_s_per_run_epoch'] * 1e3:.3f} | "
             f"{f['compile_s']:.1f} | {f['wall_s'] + f['compile_s']:.1f} | "
-            f"{c['reference_s_per_epoch'] * 1e3:.2f} | {c['speedup_vs_reference']:.0f}x |")
-    lines += ["", f"All four cells (30 runs each, incl. compile): {out['all_cells_wall_s']:.1f} s.",
+            f"{c['reference_s_per_epoch'] * 1e3:.2f} ({c['reference_train_s_per_epoch'] * 1e3:.2f})"
+            f" | {c['speedup_vs_reference']:.0f}x ({c['speedup_train_only']:.0f}x) | "
+            f"{c['speedup_cpu']:.0f}x |")
+    lines += ["", "The reference's epoch, like the trainer's, is the variance probe (10 estimates), "
+              "the training episode and the evaluation episode; the training episode alone is "
+              "in brackets, and its ratio compares it with our whole epoch. CPU time counts "
+              "every core: the trainer uses all of them, the reference one.",
+              "", f"All four cells (30 runs each, incl. compile): {out['all_cells_wall_s']:.1f} s.",
+              "", "| target | measured | met |", "|---|---|---|"]
+    for t in out["targets"]:
+        met = "n/a (not 500 epochs)" if t["met"] is None else ("yes" if t["met"] else "**no**")
+        lines.append(f"| {t['target']} | {t['value']:.1f} {t['unit']} | {met} |")
+    lines += ["",
               "", "Pendulum MVD, time against the number of vmapped runs "
               f"({out['scaling'][0]['epochs']} epochs each):", "",
               "| runs | ms per run-epoch (wall) | ms per run-epoch (CPU) |", "|---|---|---|"]

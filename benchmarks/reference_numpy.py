@@ -22,6 +22,16 @@ Algorithm (both estimators):
   authors' code leaves out the constant ``1 / (sqrt(2 pi) sigma)``).
 - an episode stops early on termination (MountainCar's flag). No gradient clipping.
 
+Each epoch does the same three things as an epoch of `jaxmvd.train`, so that their times per
+epoch compare like with like (each part is timed on its own as well):
+- the variance probe (``probe_samples`` estimates, default 10, 0 to skip): at the episode's first
+  state, frozen, with nothing updated, ``probe_samples`` draws of the actor's signal (SF
+  ``(Q(a) - V(s)) (a - mu) / sigma^2``, ``a`` fresh; MVD ``Q+ - Q-``, ``W`` fresh), each branch
+  one environment step from that state; their variance (ddof 1) is logged;
+- the training episode above;
+- the evaluation episode (``evaluate``, default on): from a fresh initial state, the mean action
+  ``mu(s)`` until termination or the episode length; its summed reward is logged.
+
 Usage::
 
     python benchmarks/reference_numpy.py --env pendulum --estimator mvd --epochs 5
@@ -64,13 +74,18 @@ def run(
     epochs: int,
     episode_length: int | None = None,
     seed: int = 0,
+    evaluate: bool = True,
+    probe_samples: int = 10,
 ) -> dict:
     """Train AC-SF or AC-MVD for ``epochs`` episodes and time it.
 
     Returns a dict with ``returns`` (per-episode sum of the trajectory's rewards, np.ndarray),
-    ``wall_s`` and ``cpu_s`` (the whole training loop, ``time.perf_counter`` and
-    ``time.process_time``), ``s_per_epoch`` (wall seconds per epoch), ``epoch_wall_s`` (per
-    episode), ``steps`` (environment steps of the trajectory per episode), ``sigmas``, and the
+    ``eval_returns`` and ``grad_variance`` (NaN where skipped), ``wall_s`` and ``cpu_s`` (the
+    whole loop, ``time.perf_counter`` and ``time.process_time``), ``s_per_epoch`` and
+    ``cpu_s_per_epoch`` (all three parts), ``train_s_per_epoch`` (the training episodes' wall
+    time alone), ``epoch_wall_s`` (per epoch), ``part_wall_s`` (total wall seconds of probe,
+    train and eval), ``steps`` (environment steps of the trajectory per episode), ``sigmas``,
+    the final weights ``theta`` and ``eta`` (full-grid order, as ``rbf_centres``), and the
     configuration used.
     """
     if env_name not in ENVS:
@@ -88,6 +103,9 @@ def run(
         or episode_length < 1
     ):
         raise ValueError(f"episode_length must be a positive integer, got {episode_length!r}")
+    if isinstance(probe_samples, bool) or not isinstance(probe_samples, (int, np.integer)) or (
+            probe_samples < 0 or probe_samples == 1):
+        raise ValueError(f"probe_samples must be 0 or an integer >= 2, got {probe_samples!r}")
     epochs, episode_length = int(epochs), int(episode_length)
     mvd = estimator == "mvd"
 
@@ -116,6 +134,43 @@ def run(
     epoch_wall = np.zeros(epochs)
     action = np.zeros(1)  # reused action buffer for env.step
 
+    eval_returns = np.full(epochs, np.nan)
+    grad_variance = np.full(epochs, np.nan)
+    parts = np.zeros(3)  # wall seconds of probe, training episodes, evaluation episodes
+
+    def q_branch(state, a_branch):
+        """Q(s, a) = r + gamma V(s'): one step from `state` (restored afterwards by the caller)."""
+        env.state = state.copy()
+        action[0] = a_branch
+        obs_b, r_b, term_b, _, _ = env.step(action)
+        return r_b if term_b else r_b + GAMMA * (eta @ features(obs_b))
+
+    def probe(state, phi, sigma):
+        """Variance of probe_samples actor signals at the frozen state; nothing is updated."""
+        mu, v = theta @ phi, eta @ phi
+        draws = np.empty(probe_samples)
+        for i in range(probe_samples):
+            if mvd:
+                w = sigma * np.sqrt(2.0) * rng.weibull(2.0)
+                draws[i] = q_branch(state, mu + w) - q_branch(state, mu - w)
+            else:
+                a = mu + sigma * rng.standard_normal()
+                draws[i] = (q_branch(state, a) - v) * (a - mu) / sigma**2
+        env.state = state.copy()  # back at the episode's first state
+        return np.var(draws, ddof=1)
+
+    def evaluation():
+        """One episode with the mean action from a fresh initial state; its summed reward."""
+        obs, _ = env.reset()
+        total = 0.0
+        for _ in range(episode_length):
+            action[0] = theta @ features(obs)
+            obs, r, terminated, _, _ = env.step(action)
+            total += r
+            if terminated:
+                break
+        return total
+
     wall0, cpu0 = time.perf_counter(), time.process_time()
     for ep in range(epochs):
         t_ep = time.perf_counter()
@@ -126,6 +181,10 @@ def run(
             weib = np.sqrt(2.0) * rng.weibull(2.0, episode_length)
         obs, _ = env.reset(seed=seed if ep == 0 else None)
         phi = features(obs)
+        if probe_samples:
+            grad_variance[ep] = probe(env.state.copy(), phi, sigma)
+        t_train = time.perf_counter()
+        parts[0] += t_train - t_ep
         total = 0.0
         t = 0
         for t in range(episode_length):
@@ -144,12 +203,7 @@ def run(
             if mvd:
                 state_next = env.state  # the trajectory's s' (step made a fresh array)
                 w = sigma * weib[t]
-                q = []
-                for a_branch in (mu + w, mu - w):
-                    env.state = state.copy()
-                    action[0] = a_branch
-                    obs_b, r_b, term_b, _, _ = env.step(action)
-                    q.append(r_b if term_b else r_b + GAMMA * (eta @ features(obs_b)))
+                q = [q_branch(state, a_branch) for a_branch in (mu + w, mu - w)]
                 env.state = state_next  # back on the trajectory
                 theta += (ACTOR_LR * (q[0] - q[1])) * phi
             else:
@@ -159,6 +213,11 @@ def run(
                 break
         returns[ep] = total
         steps[ep] = t + 1
+        t_eval = time.perf_counter()
+        parts[1] += t_eval - t_train
+        if evaluate:
+            eval_returns[ep] = evaluation()
+        parts[2] += time.perf_counter() - t_eval
         epoch_wall[ep] = time.perf_counter() - t_ep
     wall = time.perf_counter() - wall0
     cpu = time.process_time() - cpu0
@@ -166,10 +225,14 @@ def run(
 
     return {
         "returns": returns,
+        "eval_returns": eval_returns,
+        "grad_variance": grad_variance,
         "wall_s": wall,
         "cpu_s": cpu,
         "s_per_epoch": wall / epochs,
         "cpu_s_per_epoch": cpu / epochs,
+        "train_s_per_epoch": parts[1] / epochs,
+        "part_wall_s": {"probe": parts[0], "train": parts[1], "eval": parts[2]},
         "epoch_wall_s": epoch_wall,
         "steps": steps,
         "sigmas": sigmas,
@@ -178,7 +241,11 @@ def run(
         "epochs": epochs,
         "episode_length": episode_length,
         "seed": seed,
+        "evaluate": evaluate,
+        "probe_samples": probe_samples,
         "n_features": m,
+        "theta": theta,
+        "eta": eta,
     }
 
 
@@ -190,16 +257,25 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--episode-length", type=int, default=None,
                    help="steps per episode (default: 200 pendulum, 999 mountaincar)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-eval", action="store_true", help="skip the evaluation episode")
+    p.add_argument("--probe-samples", type=int, default=10,
+                   help="variance-probe estimates per epoch (0 skips the probe; default 10)")
     args = p.parse_args(argv)
     try:
-        out = run(args.env, args.estimator, args.epochs, args.episode_length, args.seed)
+        out = run(args.env, args.estimator, args.epochs, args.episode_length, args.seed,
+                  evaluate=not args.no_eval, probe_samples=args.probe_samples)
     except ValueError as e:
         p.error(str(e))
     print(f"{out['env']} {out['estimator']}: {out['epochs']} epochs x {out['episode_length']} "
           f"steps, seed {out['seed']}, {out['n_features']} features")
     print(f"seconds per epoch: {out['s_per_epoch']:.4f} wall, {out['cpu_s_per_epoch']:.4f} CPU "
           f"(total {out['wall_s']:.2f} s wall, {out['cpu_s']:.2f} s CPU)")
+    parts = ", ".join(f"{k} {v / out['epochs'] * 1e3:.2f}" for k, v in out["part_wall_s"].items())
+    print(f"ms per epoch by part: {parts}")
     print("returns:", np.array2string(out["returns"], precision=1, max_line_width=100))
+    if args.probe_samples:
+        print("grad variance:", np.array2string(out["grad_variance"], precision=3,
+                                                max_line_width=100))
 
 
 if __name__ == "__main__":
