@@ -67,11 +67,23 @@ class RBF:
         return 2.0 * (obs - low) / (high - low) - 1.0
 
     def factors(self, obs):
-        """The per-dimension Gaussian factors g_k, shape (d, m) (zero beyond the n-th entry)."""
-        centres = jnp.linspace(-1.0, 1.0, self.per_dim, dtype=jnp.float32)
-        z = self.scale(obs)
-        g = jnp.exp(-((z[:, None] - centres[None, :]) ** 2) / (2.0 * self.width**2))
-        return jnp.pad(g, ((0, 0), (0, self.padded - self.per_dim)))
+        """The per-dimension Gaussian factors g_k, shape (..., d, m) for obs of shape (..., d)
+        (zero beyond the n-th entry).
+
+        Computed on one flat vector of all (state, dimension, centre) triples: XLA on the CPU
+        vectorises the exponential of a rank-1 (rank 2 under a vmap) array, not of a rank-3 one
+        with the centres broadcast into it (1.4 against 7.8 us for 15 runs x 3 states).
+        """
+        obs = jnp.asarray(obs)
+        lead, d, m = obs.shape[:-1], self.dim, self.padded
+        centres = np.zeros(m, np.float32)
+        centres[: self.per_dim] = np.linspace(-1.0, 1.0, self.per_dim, dtype=np.float32)
+        real = np.arange(m) < self.per_dim
+        count = int(np.prod(lead, dtype=np.int64)) * d
+        z = jnp.broadcast_to(self.scale(obs).reshape(count, 1), (count, m)).reshape(-1)
+        g = jnp.exp(-((z - np.tile(centres, count)) ** 2) / (2.0 * self.width**2))
+        g = jnp.where(np.tile(real, count), g, 0.0)
+        return g.reshape(lead + (d, m))
 
     def _per_axis(self, g):
         """The factors as the weight tensor's axes see them: the first d - 1 cut to n entries,

@@ -241,7 +241,7 @@ class _Run:
             actions = jnp.concatenate([actions, est.mvd_actions(mu, sigma, weib)])
         # Execute them in env from s_t: observe s_{t+1}, r_{t+1} (and s+-, r+-).
         nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions[:, None])
-        g_next = jax.vmap(rbf.factors)(nxt.obs)
+        g_next = rbf.factors(nxt.obs)
         # The buffered states and, in the last row, s_t (next into the buffer).
         k_all = rbf.kernel_matrix(jnp.concatenate([w.g, g[None]]), g_next)
         k_buf, k_next = k_all[:-1], k_all[-1]   # phi(s_j) . phi(s'), phi(s_t) . phi(s')
