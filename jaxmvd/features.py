@@ -102,7 +102,13 @@ class RBF:
         from the last (12.9 against 15.6 ms per epoch of Pendulum MVD, 30 runs).
         """
         first, *rest = self._per_axis(gs)
-        out = jnp.einsum("a...,ka->k...", w, first)
+        if gs.shape[0] == 1 and self.dim >= 3:
+            # One state and slabs w[a] of n^(d-2) m entries: an unrolled sum of the slabs is
+            # faster on the CPU than a batched matrix-vector product (Pendulum MVD 7.46 -> 6.97
+            # ms per epoch, 30 runs); for d = 2 (MountainCar) it is slower (18.6 -> 20.4).
+            out = sum(w[a] * first[0, a] for a in range(self.per_dim))[None]
+        else:
+            out = jnp.einsum("a...,ka->k...", w, first)
         for g_k in rest:
             out = jnp.einsum("kb...,kb->k...", out, g_k)
         return self.kappa * out
