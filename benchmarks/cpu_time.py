@@ -1,11 +1,13 @@
 """CPU time per epoch of jaxmvd's trainer beside the per-step NumPy reference, in one invocation.
 
-    python benchmarks/cpu_time.py [--epochs 500] [--reference-epochs 500] [--out benchmarks/results]
+    python benchmarks/cpu_time.py [--epochs 500] [--reference-epochs 500] [--repeats 3]
+                                  [--out benchmarks/results]
 
 For each of the paper's four Table-2 cells (paper preset) it measures, through the public API
 (`jaxmvd.train`):
 - one run, and 30 vmapped runs (10 seeds x 3 repeats): wall and CPU seconds per epoch, per run
-  and epoch, and the compile time apart;
+  and epoch, and the compile time apart; the 30-run cell and the reference are each measured
+  --repeats times, alternately, and the medians are reported;
 - the NumPy + gymnasium reference (`benchmarks/reference_numpy.py`, one run) per epoch, over
   `--reference-epochs` epochs (MountainCar's episodes end at the flag, so a short reference run
   would overstate its time per epoch). Its epoch does what the trainer's does: the variance
@@ -43,6 +45,9 @@ def parse(argv=None):
     p.add_argument("--epochs", type=int, default=500, help="epochs per trainer run (default 500)")
     p.add_argument("--reference-epochs", type=int, default=500,
                    help="epochs of the NumPy reference run per cell (default 500)")
+    p.add_argument("--repeats", type=int, default=3,
+                   help="times the 30-run cell and the reference are each measured, alternately; "
+                        "the medians are reported (default 3)")
     p.add_argument("--runs", default="1,10,30,100,300",
                    help="numbers of runs for the Pendulum MVD scaling table")
     p.add_argument("--scaling-epochs", type=int, default=20,
@@ -53,7 +58,7 @@ def parse(argv=None):
     p.add_argument("--out", default=str(ROOT / "benchmarks" / "results"),
                    help="folder for cpu_time.json and cpu_time.md")
     args = p.parse_args(argv)
-    for name in ("epochs", "reference_epochs", "scaling_epochs", "devices"):
+    for name in ("epochs", "reference_epochs", "scaling_epochs", "devices", "repeats"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')}={getattr(args, name)} must be >= 1")
     try:
@@ -97,8 +102,15 @@ def main(argv=None) -> None:
     cells, total_wall = [], 0.0
     for env, est in CELLS:
         one = timed(Config.paper(env, est, num_seeds=1, num_repeats=1, epochs=args.epochs))
-        full = timed(Config.paper(env, est, epochs=args.epochs))
-        ref = reference_numpy.run(env, est, args.reference_epochs, seed=0)
+        # The 30-run cell and the reference alternate --repeats times; each side reports the
+        # repeat with its median wall time, so that a slow spell of a shared machine counts
+        # against both alike.
+        fulls, refs = [], []
+        for _ in range(args.repeats):
+            fulls.append(timed(Config.paper(env, est, epochs=args.epochs)))
+            refs.append(reference_numpy.run(env, est, args.reference_epochs, seed=0))
+        full = median_by(fulls, lambda r: r["wall_s"])
+        ref = median_by(refs, lambda r: r["wall_s"])
         ratio = ref["s_per_epoch"] / full["wall_s_per_run_epoch"]
         total_wall += full["wall_s"] + full["compile_s"]
         cells.append(dict(env=env, estimator=est, one_run=one, runs30=full,
@@ -111,7 +123,10 @@ def main(argv=None) -> None:
                           speedup_train_only=ref["train_s_per_epoch"]
                           / full["wall_s_per_run_epoch"],
                           speedup_cpu=ref["cpu_s_per_epoch"] / full["cpu_s_per_run_epoch"],
-                          paper_cpu_s_per_run=PAPER_CPU_S[(env, est)]))
+                          paper_cpu_s_per_run=PAPER_CPU_S[(env, est)],
+                          repeats=args.repeats,
+                          runs30_wall_s_per_epoch_all=[r["wall_s_per_epoch"] for r in fulls],
+                          reference_s_per_epoch_all=[r["s_per_epoch"] for r in refs]))
         print(f"{env:11s} {est:3s}  1 run {one['wall_s_per_epoch'] * 1e3:7.3f} ms/epoch   "
               f"30 runs {full['wall_s_per_epoch'] * 1e3:7.2f} ms/epoch "
               f"({full['wall_s_per_run_epoch'] * 1e3:6.3f} ms/run-epoch, whole cell "
@@ -176,6 +191,12 @@ def main(argv=None) -> None:
     print(md)
 
 
+def median_by(items, key):
+    """The item with the median key (the lower middle one for an even count)."""
+    ranked = sorted(items, key=key)
+    return ranked[(len(ranked) - 1) // 2]
+
+
 def markdown(out) -> str:
     m = out["machine"]
     lines = [f"Measured on {m['cpu']} ({m['cores']} cores), jax {m['jax']}, "
@@ -196,7 +217,9 @@ def markdown(out) -> str:
             f"{c['reference_s_per_epoch'] * 1e3:.2f} ({c['reference_train_s_per_epoch'] * 1e3:.2f})"
             f" | {c['speedup_vs_reference']:.0f}x ({c['speedup_train_only']:.0f}x) | "
             f"{c['speedup_cpu']:.0f}x |")
-    lines += ["", "The reference's epoch, like the trainer's, is the variance probe (10 estimates), "
+    lines += ["", f"The 30-run cells and the reference were each measured "
+              f"{out['cells'][0]['repeats']} times, alternately; the table shows the median of "
+              "each. The reference's epoch, like the trainer's, is the variance probe (10 estimates), "
               "the training episode and the evaluation episode; the training episode alone is "
               "in brackets, and its ratio compares it with our whole epoch. CPU time counts "
               "every core: the trainer uses all of them, the reference one.",
