@@ -35,15 +35,11 @@ class BufferedWeights:
         return cls(bases, jnp.zeros((block, rbf.dim, rbf.padded), dtype),
                    jnp.zeros((block, len(bases)), dtype))
 
-    def kernels(self, rbf: RBF, gs):
-        """phi(s_j) . phi(x_q) for the buffered states s_j and the factors gs (Q, d, m): (K, Q)."""
-        return rbf.kernel_matrix(self.g, gs)
-
     def values(self, rbf: RBF, i: int, gs, kernels=None):
         """bases[i] . phi(x_q) for the factors gs (Q, d, m) of Q states, shape (Q,). kernels:
-        `self.kernels(rbf, gs)`, when the caller has it."""
+        the (K, Q) matrix `rbf.kernel_matrix(self.g, gs)`, when the caller has it."""
         if kernels is None:
-            kernels = self.kernels(rbf, gs)
+            kernels = rbf.kernel_matrix(self.g, gs)
         return rbf.dot_many(self.bases[i], gs) + self.coef[:, i] @ kernels
 
     def add(self, slot, coefs, g) -> "BufferedWeights":
