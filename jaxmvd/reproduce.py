@@ -22,8 +22,8 @@ from pathlib import Path
 from jaxmvd.config import Config
 from jaxmvd.plots import env_label, runs_text
 from jaxmvd.run import (Parser, UsageError, check_args, check_config, check_out, command_parser,
-                        default_out, interrupted_exit, make_config, quiet_nan_statistics,
-                        terminate_as_interrupt, train_cells, usage_exit, use_all_cores)
+                        default_out, interrupted_exit, make_config, start_command,
+                        terminate_as_interrupt, train_cells, usage_exit)
 
 ENVS = ("pendulum", "mountaincar")
 PAPER_ESTIMATORS = ("sf", "mvd")
@@ -155,11 +155,7 @@ def write_reproduction(folder, cells: dict, *, seed: int, command: list, total_w
 
 
 def main(argv=None) -> int:
-    use_all_cores()
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    prog = parser.prog
-    quiet_nan_statistics()
+    args, prog = start_command(build_parser, argv)
     command = prog.split() + list(sys.argv[1:] if argv is None else argv)
     keys = [(env, kind) for env in ENVS for kind in PAPER_ESTIMATORS]
     try:

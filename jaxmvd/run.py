@@ -425,12 +425,19 @@ def use_all_cores() -> None:
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={cores or 1}"
 
 
-def main(argv=None) -> int:
+def start_command(build, argv):
+    """What `jaxmvd.run` and `jaxmvd.reproduce` do first: one CPU device per core (before JAX
+    starts), parse argv with the parser `build()` makes, quiet the NaN statistics warnings.
+    Returns (args, prog)."""
     use_all_cores()
-    parser = build_parser()
+    parser = build()
     args = parser.parse_args(argv)
-    prog = parser.prog
     quiet_nan_statistics()
+    return args, parser.prog
+
+
+def main(argv=None) -> int:
+    args, prog = start_command(build_parser, argv)
     kinds = args.estimator or (Config().estimator,)
     try:
         check_args(args)
