@@ -351,19 +351,25 @@ def _grad_cases():
     return q, u
 
 
-@pytest.mark.parametrize("name", ["pendulum", "pendulum-v0"])
-def test_pendulum_gradients_wrt_action(name):
-    env = envs.make(name)
-    q, u = _grad_cases()
-
+def _action_derivatives(env, q, a):
+    """d reward / d a and d obs' / d a of one step from each state q[i] with action a[i]."""
     def reward(q, a):
         return env.step(env.reset_to(q), a[None]).reward
 
     def next_obs(q, a):
         return env.step(env.reset_to(q), a[None]).obs
 
-    dr = np.asarray(jax.jit(jax.vmap(jax.grad(reward, argnums=1)))(jnp.asarray(q), jnp.asarray(u)))
-    do = np.asarray(jax.jit(jax.vmap(jax.jacfwd(next_obs, argnums=1)))(jnp.asarray(q), jnp.asarray(u)))
+    q, a = jnp.asarray(q), jnp.asarray(a)
+    dr = np.asarray(jax.jit(jax.vmap(jax.grad(reward, argnums=1)))(q, a))
+    do = np.asarray(jax.jit(jax.vmap(jax.jacfwd(next_obs, argnums=1)))(q, a))
+    return dr, do
+
+
+@pytest.mark.parametrize("name", ["pendulum", "pendulum-v0"])
+def test_pendulum_gradients_wrt_action(name):
+    env = envs.make(name)
+    q, u = _grad_cases()
+    dr, do = _action_derivatives(env, q, u)
     assert np.all(np.isfinite(dr)) and np.all(np.isfinite(do))
     assert do.shape == (len(u), 3)
 
@@ -391,15 +397,7 @@ def test_mountaincar_gradients_wrt_action():
     a = rng.uniform(-3, 3, n).astype(np.float32)
     q[0] = [-1.2, -0.05]  # the wall
     q[1] = [0.449, 0.01]  # the flag
-
-    def reward(q, a):
-        return env.step(env.reset_to(q), a[None]).reward
-
-    def next_obs(q, a):
-        return env.step(env.reset_to(q), a[None]).obs
-
-    dr = np.asarray(jax.jit(jax.vmap(jax.grad(reward, argnums=1)))(jnp.asarray(q), jnp.asarray(a)))
-    do = np.asarray(jax.jit(jax.vmap(jax.jacfwd(next_obs, argnums=1)))(jnp.asarray(q), jnp.asarray(a)))
+    dr, do = _action_derivatives(env, q, a)
     assert np.all(np.isfinite(dr)) and np.all(np.isfinite(do))
     # the penalty is on the unclipped action: d/da (-0.1 a^2) = -0.2 a everywhere
     np.testing.assert_allclose(dr, -0.2 * a, rtol=1e-5, atol=1e-7)
