@@ -19,11 +19,11 @@ import sys
 import time
 from pathlib import Path
 
-from jaxmvd.config import Config
-from jaxmvd.plots import env_label, runs_text
-from jaxmvd.run import (Parser, UsageError, check_args, check_config, check_out, command_parser,
+from jaxmvd.cli import (Parser, UsageError, check_args, check_config, check_out, command_parser,
                         default_out, interrupted_exit, make_config, start_command,
                         terminate_as_interrupt, train_cells, usage_exit)
+from jaxmvd.config import Config
+from jaxmvd.plots import env_label, runs_text
 
 ENVS = ("pendulum", "mountaincar")
 PAPER_ESTIMATORS = ("sf", "mvd")

@@ -24,7 +24,7 @@ if str(ROOT) not in sys.path:
 
 from jaxmvd import Config, Result  # noqa: E402
 from jaxmvd import output, plots  # noqa: E402
-from jaxmvd.run import flag_of  # noqa: E402
+from jaxmvd.cli import flag_of  # noqa: E402
 
 TINY = ["--seeds", "2", "--repeats", "1", "--rbf-per-dim", "5"]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -322,7 +322,7 @@ def test_bands_and_rolling_mean():
 def test_diverged_runs_are_reported_with_seed_repeat_and_epoch():
     import io
 
-    from jaxmvd.run import report_diverged
+    from jaxmvd.cli import report_diverged
     stream = io.StringIO()
     report_diverged(_fake_result(diverge=(2, 1, 41)), stream)
     (line,) = stream.getvalue().splitlines()
@@ -330,6 +330,6 @@ def test_diverged_runs_are_reported_with_seed_repeat_and_epoch():
 
 
 def test_chunks_divide_the_epochs_where_they_can():
-    from jaxmvd.run import auto_chunk
+    from jaxmvd.cli import auto_chunk
     assert [auto_chunk(n) for n in (1, 3, 60, 500, 1000)] == [1, 1, 2, 10, 20]
     assert auto_chunk(499) == 10  # prime: one shorter last chunk beats 499 chunks of one
