@@ -118,3 +118,22 @@ class ClassicControlEnv(Env):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.params})"
+
+    # Two envs of the same class with equal scalar params are the same env (what the trainer's
+    # cache of compiled programs relies on); params holding arrays compare by identity.
+    def _value_key(self):
+        values = dataclasses.astuple(self.params) if dataclasses.is_dataclass(self.params) else None
+        if values is None or not all(isinstance(v, (int, float, np.integer, np.floating))
+                                     for v in values):
+            return None
+        return type(self), tuple(float(v) for v in values)
+
+    def __eq__(self, other) -> bool:
+        mine = self._value_key()
+        if mine is None or not isinstance(other, ClassicControlEnv):
+            return self is other
+        return mine == other._value_key()
+
+    def __hash__(self) -> int:
+        key = self._value_key()
+        return hash(key) if key is not None else object.__hash__(self)

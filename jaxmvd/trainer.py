@@ -14,9 +14,12 @@ brax `State` is a value and stepping it twice is branching.
 """
 from __future__ import annotations
 
+import collections
 import dataclasses
+import functools
 import math
 import time
+import warnings
 from typing import Any, Callable, Optional
 
 import jax
@@ -339,13 +342,34 @@ class _Run:
         theta, eta, ret = self.episode(cfg, rbf, sigma, theta, eta, state, k_steps)
         eval_ret = self.evaluate(cfg, rbf, theta, k_eval)
         finite = jnp.isfinite(ret) & jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(eta))
-        return (theta, eta), (ret, eval_ret, grad_var, finite)
+        # Named per-epoch outputs: each becomes a Result field of that name ("finite" becomes
+        # diverged_epoch).
+        return (theta, eta), dict(returns=ret, eval_returns=eval_ret, grad_variance=grad_var,
+                                  finite=finite)
 
-    def chunk(self, cfg, run_keys, theta, eta, epoch_ids):
-        """Epochs `epoch_ids` for every run (the leading axis of run_keys, theta and eta)."""
-        def one(run_key, th, et):
-            return jax.lax.scan(lambda c, i: self.epoch(cfg, run_key, c, i), (th, et), epoch_ids)
-        return jax.vmap(one)(run_keys, theta, eta)
+    def chunk(self, cfg, lane_values, run_keys, theta, eta, epoch_ids):
+        """Epochs `epoch_ids` for every lane (the leading axis of lane_values' arrays, run_keys,
+        theta and eta). A lane is one run; lane_values maps Config leaf names to one value per
+        lane (a sweep's points), the other leaves are cfg's."""
+        def one(values, run_key, th, et):
+            lane_cfg = cfg.replace(**values) if values else cfg
+            return jax.lax.scan(lambda c, i: self.epoch(lane_cfg, run_key, c, i), (th, et),
+                                epoch_ids)
+        return jax.vmap(one)(lane_values, run_keys, theta, eta)
+
+    def grouped_chunk(self, groups, cfg, lane_values, run_keys, theta, eta, epoch_ids):
+        """`chunk` for `groups` groups of lanes one after the other (a `lax.map` over groups of
+        a vmapped chunk): each group's weights stay in the CPU's cache for the whole chunk,
+        where one vmap over hundreds of lanes would stream every lane's weights from memory at
+        every step (Pendulum, paper preset: 0.26 ms per run-epoch at 15 lanes a device, 0.37
+        at 150). groups == 1 is the plain vmap."""
+        if groups == 1:
+            return self.chunk(cfg, lane_values, run_keys, theta, eta, epoch_ids)
+        split = lambda x: x.reshape((groups, -1) + x.shape[1:])  # noqa: E731
+        merge = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
+        out = jax.lax.map(lambda xs: self.chunk(cfg, *xs, epoch_ids),
+                          jax.tree.map(split, (lane_values, run_keys, theta, eta)))
+        return jax.tree.map(merge, out)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -360,11 +384,171 @@ def run_keys(key, num_seeds: int, num_repeats: int):
     return keys.reshape(num_seeds * num_repeats)
 
 
-def _runs_mesh(devices, n):
-    """A 1-d mesh over the runs axis, and n rounded up to a multiple of the device count."""
-    devices = list(jax.devices() if devices is None else devices)
+# Inside each device's share the lanes run in groups of at most GROUP_LANES (`grouped_chunk`).
+# Measured on 2 CPU cores, Pendulum MVD paper preset (see benchmarks/sweep.py).
+GROUP_LANES = 32
+# Compiled executables of this process, keyed by everything that changes the program; a call
+# that differs only in leaf values (actor_lr, gamma, ...) reuses its entry. Oldest out first.
+_COMPILED: "collections.OrderedDict" = collections.OrderedDict()
+MAX_COMPILED = 64
+
+
+def clear_compile_cache() -> None:
+    """Forget this process's compiled executables (the next `train` or `sweep` compiles)."""
+    _COMPILED.clear()
+
+
+def _layout(n: int, num_devices: int, group_lanes: int = GROUP_LANES):
+    """(padded lanes, groups per device): each device gets the same number of lanes, split into
+    `groups` equal groups of at most group_lanes (one group, unpadded, when they fit)."""
+    per_device = -(-n // num_devices)
+    groups = -(-per_device // group_lanes)
+    per_device = -(-per_device // groups) * groups
+    return per_device * num_devices, groups
+
+
+def _leaf_args(cfg: Config) -> Config:
+    """cfg with every leaf a strongly typed NumPy scalar or array (float32, int32, bool), so that
+    Python floats, NumPy float64s and float32s all meet the same compiled executable."""
+    def canonical(x):
+        x = np.asarray(x)
+        return x.astype(jax.dtypes.canonicalize_dtype(x.dtype))
+    return jax.tree.map(canonical, cfg)
+
+
+def _env_key(env, spec):
+    """What of the env changes the program: the env itself where it hashes (by value, as our
+    envs do: their type and params; otherwise by identity, the object held by the cache), else
+    its identity, and what the trainer reads from it (bounds and episode length)."""
+    low, high, length = spec
+    try:
+        hash(env)
+        ident = env
+    except TypeError:
+        ident = ("id", id(env))
+    return ident, low.tobytes(), high.tobytes(), length
+
+
+def _place_inputs(mesh, lane_values, keys, theta, eta):
+    """Put the lanes' inputs on the devices: every (N, ...) array split along the runs axis."""
+    runs = NamedSharding(mesh, P("runs"))
+    return jax.device_put((lane_values, keys, theta, eta), runs)
+
+
+def _fetch_outputs(out):
+    """The per-epoch outputs (sharded over the runs axis) as NumPy arrays on the host."""
+    return jax.tree.map(np.asarray, jax.block_until_ready(out))
+
+
+_ONE_DEVICE_WARNED = False
+
+
+def _warn_if_one_core(devices) -> None:
+    """Once per process: JAX started with one CPU device on a multi-core machine."""
+    global _ONE_DEVICE_WARNED
+    if _ONE_DEVICE_WARNED or devices is not None:
+        return
+    from jaxmvd import backend
+    message = backend.one_core_warning()
+    if message:
+        _ONE_DEVICE_WARNED = True
+        warnings.warn(message, RuntimeWarning, stacklevel=3)
+
+
+def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, devices=None,
+             chunk: Optional[int] = None, callback=None, group_lanes: int = GROUP_LANES):
+    """Run every lane of one program: the executor behind `train` and `sweep`.
+
+    keys: (N,) run keys, one per lane. lane_values: Config leaf name -> (N,) values, one per lane
+    (a sweep's points); the other leaves are cfg's. Returns (outs, theta, eta, timings): outs
+    maps each of `_Run.epoch`'s output names to an (N, epochs) NumPy array, theta and eta are
+    the final weights (N, *rbf.shape).
+    """
+    lane_values = {k: np.asarray(v, np.float32) if np.asarray(v).dtype.kind == "f"
+                   else np.asarray(v) for k, v in (lane_values or {}).items()}
+    n = keys.shape[0]
+    chunk = min(cfg.epochs if chunk is None else int(chunk), cfg.epochs)
+    devices = tuple(jax.devices() if devices is None else devices)
     mesh = Mesh(np.array(devices), ("runs",))
-    return mesh, -(-n // len(devices)) * len(devices)
+    n_pad, groups = _layout(n, len(devices), group_lanes)
+    rbf = runner.rbf(cfg)
+    if n_pad > n:  # padding lanes: more keys from the same root, the last lane's values
+        keys = jnp.concatenate([keys, jax.random.split(keys[-1], n_pad - n)])
+        lane_values = {k: np.concatenate([v, np.repeat(v[-1:], n_pad - n)])
+                       for k, v in lane_values.items()}
+    zeros = np.zeros((n_pad,) + rbf.shape, np.float32)  # the weights start at zero
+    lane_values, keys, theta, eta = _place_inputs(mesh, lane_values, keys, zeros, zeros)
+    args = _leaf_args(cfg)
+
+    runs, everywhere = NamedSharding(mesh, P("runs")), NamedSharding(mesh, P())
+    # Runs are independent: each device runs its own share, with no communication.
+    fn = jax.jit(jax.shard_map(functools.partial(runner.grouped_chunk, groups), mesh=mesh,
+                               in_specs=(P(), P("runs"), P("runs"), P("runs"), P("runs"), P()),
+                               out_specs=P("runs"), check_vma=False),
+                 in_shardings=(everywhere, runs, runs, runs, runs, everywhere),
+                 out_shardings=runs)
+    program = (jax.tree.structure(args), tuple((np.shape(x), np.result_type(x)) for x in jax.tree.leaves(args)),
+               tuple(sorted((k, v.dtype) for k, v in lane_values.items())),
+               _env_key(env, (runner.low, runner.high, runner.length)), n_pad, groups, devices)
+    compile_s, outs, done, wall, cpu = 0.0, [], 0, 0.0, 0.0
+    while done < cfg.epochs:
+        size = min(chunk, cfg.epochs - done)
+        ids = jnp.arange(done, done + size)
+        key = program + (size,)
+        if key not in _COMPILED:
+            t0 = time.perf_counter()
+            _COMPILED[key] = (fn.lower(args, lane_values, keys, theta, eta, ids).compile(), env)
+            compile_s += time.perf_counter() - t0
+            while len(_COMPILED) > MAX_COMPILED:
+                _COMPILED.popitem(last=False)
+        _COMPILED.move_to_end(key)
+        t0, c0 = time.perf_counter(), time.process_time()
+        (theta, eta), out = _COMPILED[key][0](args, lane_values, keys, theta, eta, ids)
+        out = _fetch_outputs(out)
+        wall += time.perf_counter() - t0
+        cpu += time.process_time() - c0
+        outs.append(out)
+        done += size
+        if callback is not None:
+            latest = out["returns"][:n, -1]
+            finite = latest[np.isfinite(latest)]
+            callback(dict(epochs_done=done, epochs=cfg.epochs, elapsed=wall + compile_s,
+                          compile_seconds=compile_s, run_seconds=wall,
+                          mean_return=float(finite.mean()) if finite.size else math.nan))
+    outs = {name: np.concatenate([o[name] for o in outs], axis=1)[:n] for name in outs[0]}
+    theta, eta = _fetch_outputs((theta, eta))
+    return outs, theta[:n], eta[:n], dict(compile_seconds=compile_s, run_seconds=wall,
+                                          cpu_seconds=cpu)
+
+
+def _make_result(cfg: Config, outs: dict, theta, eta, timings: dict, runner: "_Run",
+                 env) -> Result:
+    """The Result of cfg's runs from the executor's outputs for them (lanes in run order)."""
+    s, r = cfg.num_seeds, cfg.num_repeats
+    outs = dict(outs)
+    bad = ~outs.pop("finite")
+    rbf = runner.rbf(cfg)
+    base = getattr(env, "unwrapped", env)
+    return Result(
+        config=cfg,
+        **{name: x.reshape(s, r, -1) for name, x in outs.items()},
+        actor_weights=np.asarray(rbf.unpad(theta)).reshape(s, r, -1),
+        critic_weights=np.asarray(rbf.unpad(eta)).reshape(s, r, -1),
+        diverged_epoch=np.where(bad.any(axis=1), bad.argmax(axis=1), -1).reshape(s, r),
+        timings=dict(timings),
+        env_info=dict(name=type(base).__name__, episode_length=runner.length,
+                      observation_low=runner.low.tolist(), observation_high=runner.high.tolist(),
+                      num_features=rbf.num_features),
+    )
+
+
+def _check_call(key, chunk_epochs, devices) -> None:
+    _root_key(key)
+    if chunk_epochs is not None and (isinstance(chunk_epochs, bool) or not isinstance(
+            chunk_epochs, (int, np.integer)) or chunk_epochs < 1):
+        raise ValueError(f"chunk_epochs={chunk_epochs!r} must be an integer >= 1")
+    if devices is not None and len(list(devices)) == 0:
+        raise ValueError("devices=[] must name at least one device")
 
 
 def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
@@ -378,72 +562,18 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     devices: the runs axis is sharded over these (default: all of `jax.devices()`); when the
     number of runs is not a multiple of their count, padding runs are computed and dropped.
     Results do not depend on the devices.
+
+    The compiled program is kept for the rest of the process, keyed by what changes it (the
+    static Config fields, the env, the number of runs, the chunk size, the devices): a call
+    that differs only in leaf values (actor_lr, gamma, ...) compiles nothing
+    (`result.timings["compile_seconds"]` near 0). `jaxmvd.enable_compilation_cache()` keeps them
+    across processes too.
     """
     env = check(cfg, env)
-    _root_key(key)
-    if chunk_epochs is not None and (isinstance(chunk_epochs, bool) or not isinstance(
-            chunk_epochs, (int, np.integer)) or chunk_epochs < 1):
-        raise ValueError(f"chunk_epochs={chunk_epochs!r} must be an integer >= 1")
-    if devices is not None and len(list(devices)) == 0:
-        raise ValueError("devices=[] must name at least one device")
+    _check_call(key, chunk_epochs, devices)
+    _warn_if_one_core(devices)
     runner = _Run(cfg, env)
-    chunk = cfg.epochs if chunk_epochs is None else int(chunk_epochs)
-    chunk = min(chunk, cfg.epochs)
-
-    n = cfg.num_runs
-    rbf = runner.rbf(cfg)
-    mesh, n_pad = _runs_mesh(devices, n)
-    runs, everywhere = NamedSharding(mesh, P("runs")), NamedSharding(mesh, P())
     keys = run_keys(key, cfg.num_seeds, cfg.num_repeats)
-    if n_pad > n:  # padding runs: more keys from the same root, results dropped
-        keys = jnp.concatenate([keys, jax.random.split(keys[-1], n_pad - n)])
-    keys = jax.device_put(keys, runs)
-    theta = jax.device_put(jnp.zeros((n_pad,) + rbf.shape, jnp.float32), runs)  # start at zero
-    eta = jax.device_put(jnp.zeros((n_pad,) + rbf.shape, jnp.float32), runs)
-
-    # Runs are independent: each device runs its own share, with no communication.
-    fn = jax.jit(jax.shard_map(runner.chunk, mesh=mesh, in_specs=(P(), P("runs"), P("runs"),
-                                                                   P("runs"), P()),
-                               out_specs=P("runs"), check_vma=False),
-                 in_shardings=(everywhere, runs, runs, runs, everywhere), out_shardings=runs)
-    compiled, compile_s = {}, 0.0
-    outs, done, wall, cpu = [], 0, 0.0, 0.0
-    while done < cfg.epochs:
-        size = min(chunk, cfg.epochs - done)
-        ids = jnp.arange(done, done + size)
-        if size not in compiled:
-            t0 = time.perf_counter()
-            compiled[size] = fn.lower(cfg, keys, theta, eta, ids).compile()
-            compile_s += time.perf_counter() - t0
-        t0, c0 = time.perf_counter(), time.process_time()
-        (theta, eta), out = compiled[size](cfg, keys, theta, eta, ids)
-        out = jax.tree.map(np.asarray, jax.block_until_ready(out))
-        wall += time.perf_counter() - t0
-        cpu += time.process_time() - c0
-        outs.append(out)
-        done += size
-        if callback is not None:
-            latest = out[0][:n, -1]
-            finite = latest[np.isfinite(latest)]
-            callback(dict(epochs_done=done, epochs=cfg.epochs, elapsed=wall + compile_s,
-                          compile_seconds=compile_s, run_seconds=wall,
-                          mean_return=float(finite.mean()) if finite.size else math.nan))
-
-    ret, eval_ret, grad_var, finite = (np.concatenate(x, axis=1)[:n] for x in zip(*outs))
-    theta, eta = theta[:n], eta[:n]
-    s, r = cfg.num_seeds, cfg.num_repeats
-    bad = ~finite
-    diverged = np.where(bad.any(axis=1), bad.argmax(axis=1), -1).reshape(s, r)
-    base = getattr(env, "unwrapped", env)
-    return Result(
-        config=cfg,
-        returns=ret.reshape(s, r, -1), eval_returns=eval_ret.reshape(s, r, -1),
-        grad_variance=grad_var.reshape(s, r, -1),
-        actor_weights=np.asarray(rbf.unpad(theta)).reshape(s, r, -1),
-        critic_weights=np.asarray(rbf.unpad(eta)).reshape(s, r, -1),
-        diverged_epoch=diverged,
-        timings=dict(compile_seconds=compile_s, run_seconds=wall, cpu_seconds=cpu),
-        env_info=dict(name=type(base).__name__, episode_length=runner.length,
-                      observation_low=runner.low.tolist(), observation_high=runner.high.tolist(),
-                      num_features=rbf.num_features),
-    )
+    outs, theta, eta, timings = _execute(cfg, keys, env, runner, devices=devices,
+                                         chunk=chunk_epochs, callback=callback)
+    return _make_result(cfg, outs, theta, eta, timings, runner, env)
