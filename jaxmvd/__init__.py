@@ -24,7 +24,7 @@ with _contextlib.redirect_stdout(_io.StringIO()):  # brax -> mujoco prints on im
 from jaxmvd.backend import enable_compilation_cache  # noqa: E402
 from jaxmvd.config import Config  # noqa: E402
 from jaxmvd.estimators import ESTIMATORS, gaussian_mean_grad  # noqa: E402
-#SWEEPS
+from jaxmvd.sweeps import SweepResult, sweep  # noqa: E402
 from jaxmvd.trainer import Result, check, clear_compile_cache, train  # noqa: E402
 
 __version__ = "0.1.0"

@@ -120,13 +120,44 @@ def _show(value) -> str:
     return str(value)
 
 
-def add_config_flags(parser: argparse.ArgumentParser, exclude=()) -> None:
-    """A flag for every Config field (all default None: 'take the preset's value')."""
+def _parse_bool(text):
+    if text.lower() in ("true", "yes", "1"):
+        return True
+    if text.lower() in ("false", "no", "0"):
+        return False
+    raise argparse.ArgumentTypeError(f"{text!r} is not true or false")
+
+
+def _choice(choices):
+    def parse(text):
+        if text not in choices:
+            raise argparse.ArgumentTypeError(f"{text!r} is not one of {', '.join(choices)}")
+        return text
+    return parse
+
+
+def _comma_list(parse):
+    """A flag's value as a comma list of values, each parsed by `parse`: a tuple."""
+    def parse_list(text):
+        items = [t.strip() for t in text.split(",")]
+        if any(not t for t in items):
+            raise argparse.ArgumentTypeError(f"{text!r} has an empty item")
+        values = tuple(parse(t) for t in items)
+        if len(set(map(repr, values))) != len(values):
+            raise argparse.ArgumentTypeError(f"{text!r} lists a value twice")
+        return values
+    return parse_list
+
+
+def add_config_flags(parser: argparse.ArgumentParser, exclude=(), lists: bool = False) -> None:
+    """A flag for every Config field (all default None: 'take the preset's value'). lists: every
+    flag takes a comma list of values (a tuple), booleans as true/false (for sweeps)."""
     import envs
 
     hints = typing.get_type_hints(Config)
     paper, plain = Config.paper(), Config()
-    group = parser.add_argument_group("configuration (one flag per Config field)")
+    group = parser.add_argument_group("configuration (one flag per Config field" +
+                                      ("; a comma list of values sweeps it)" if lists else ")"))
     for f in dataclasses.fields(Config):
         if f.name in exclude:
             continue
@@ -138,6 +169,23 @@ def add_config_flags(parser: argparse.ArgumentParser, exclude=()) -> None:
             default += f"; --preset none: {_show(getattr(plain, f.name))}"
         help_text = f"{FIELD_HELP.get(f.name, f.name)} (default: {default})"
         kw = dict(dest=f.name, default=None, help=help_text)
+        if lists:
+            if f.name == "estimator":
+                kw.update(type=parse_estimators, metavar="KIND[,KIND...]")
+            else:
+                if f.name == "env":
+                    parse, meta = _choice(envs.NAMES), "NAME"
+                elif f.name == "sigma_schedule":
+                    parse, meta = _choice(SIGMA_SCHEDULES), "NAME"
+                elif base is bool:
+                    parse, meta = _parse_bool, "BOOL"
+                else:
+                    parse = _parse_int if base is int else _parse_float
+                    meta = ("N" if base is int else "X") + ("|none" if optional else "")
+                    parse = _optional(parse) if optional else parse
+                kw.update(type=_comma_list(parse), metavar=f"{meta}[,{meta}...]")
+            group.add_argument(flag_of(f.name), **kw)
+            continue
         if f.name == "estimator":
             kw.update(type=parse_estimators, metavar="KIND[,KIND...]")
         elif f.name == "env":
@@ -188,11 +236,16 @@ def check_config(cfg: Config) -> None:
         cfg.validate()
         _check_env_spec(cfg)
     except ValueError as err:
-        message = _one_line(err)
-        names = [f.name for f in dataclasses.fields(Config)]
-        hits = [(m.start(), n) for n in names
-                if (m := re.search(rf"(?<![\w-]){re.escape(n)}(?![\w-])", message))]
-        raise UsageError(flag_of(min(hits)[1]) if hits else "", message) from None
+        raise usage_error(err) from None
+
+
+def usage_error(err: ValueError) -> UsageError:
+    """A library ValueError as a UsageError naming the flag of the first Config field it names."""
+    message = _one_line(err)
+    names = [f.name for f in dataclasses.fields(Config)]
+    hits = [(m.start(), n) for n in names
+            if (m := re.search(rf"(?<![\w-]){re.escape(n)}(?![\w-])", message))]
+    return UsageError(flag_of(min(hits)[1]) if hits else "", message)
 
 
 def _check_env_spec(cfg: Config) -> None:
@@ -381,37 +434,152 @@ def interrupted_exit(prog: str, err: KeyboardInterrupt) -> int:
 
 
 # ----------------------------------------------------------------------------------------------
+# Sweeps: comma lists of values as the axes of jaxmvd.sweep
+# ----------------------------------------------------------------------------------------------
+def sweep_config(args):
+    """(base Config, axes) from flags that take comma lists: a flag with one value overrides the
+    preset, one with several is an axis. env and estimator are always axes (one value or more),
+    so that every row names them; with --preset paper an env name means what Config.paper
+    makes of it ('pendulum' is the paper's Pendulum-v0)."""
+    lists = {f.name: getattr(args, f.name) for f in dataclasses.fields(Config)
+             if getattr(args, f.name, None) is not None}
+    single = {k: v[0] for k, v in lists.items() if len(v) == 1 and k not in ("env", "estimator")}
+    cfg = Config.paper(**single) if args.preset == "paper" else Config(**single)
+    envs_ = lists.get("env", (Config().env,))
+    if args.preset == "paper":
+        envs_ = tuple(Config.paper(env=e).env for e in envs_)
+    axes = dict(env=envs_, estimator=lists.get("estimator", (Config().estimator,)))
+    axes.update({f.name: lists[f.name] for f in dataclasses.fields(Config)
+                 if f.name in lists and len(lists[f.name]) > 1 and f.name not in axes})
+    cfg = cfg.replace(env=axes["env"][0], estimator=axes["estimator"][0])
+    return cfg, axes
+
+
+def check_sweep_config(cfg: Config, axes: dict) -> dict:
+    """jaxmvd.sweeps.check_sweep (every point's config, env and memory), as a UsageError."""
+    from jaxmvd.sweeps import check_sweep
+    try:
+        return check_sweep(cfg, **axes)
+    except ValueError as err:
+        raise usage_error(err) from None
+
+
+def _show_value(v) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    return _show(v)
+
+
+class SweepProgress:
+    """sweep's callback: a Progress per computation, labelled [i/n] env estimator."""
+
+    def __init__(self, stop: dict, stream=None):
+        self.stop, self.stream = stop, stream or sys.stderr
+        self.current, self.progress, self.where = None, None, ""
+
+    def __call__(self, info: dict) -> None:
+        if info["computation"] != self.current:
+            self.current = info["computation"]
+            label = f"[{info['computation']}/{info['computations']}] {info['label']}"
+            self.progress = Progress(label, self.stop, self.stream)
+        self.where = (f"computation {info['computation']}/{info['computations']} "
+                      f"({info['label']}) at epoch {info['epochs_done']}/{info['epochs']}")
+        self.progress(info)
+
+
+def train_sweep(cfg: Config, axes: dict, seed: int, chunk_epochs=None, stream=None):
+    """jaxmvd.sweep with progress lines on `stream`; KeyboardInterrupt after a Ctrl-C."""
+    import jax
+
+    from jaxmvd.config import MAX_WEIGHT_BYTES
+    from jaxmvd.sweeps import _plan, sweep
+
+    stream = stream or sys.stderr
+    points = math.prod(len(v) for v in axes.values())
+    computations = sum(len(plan[3]) for plan in _plan(cfg, axes, None, MAX_WEIGHT_BYTES)[1])
+    chunk = chunk_epochs or auto_chunk(cfg.epochs)
+    shape = " x ".join(f"{k} {len(v)}" for k, v in axes.items() if len(v) > 1) or "1 point"
+    print(f"sweep: {plural(points, 'point')} ({shape}) x {runs_text(cfg)} in "
+          f"{plural(computations, 'computation')}; compiling, then chunks of "
+          f"{plural(min(chunk, cfg.epochs), 'epoch')}", file=stream, flush=True)
+    with stop_at_next_chunk(stream) as stop:
+        progress = SweepProgress(stop, stream)
+        try:
+            result = sweep(cfg, jax.random.key(seed), chunk_epochs=chunk, callback=progress,
+                           **axes)
+        except KeyboardInterrupt:
+            raise KeyboardInterrupt(progress.where or "while compiling")
+    for _, point in result.points():
+        report_diverged(point, stream)
+    return result
+
+
+def sweep_table(result, last: int = 100) -> list[str]:
+    """One line per point: the axis values, reward ± 95% CI, diverged runs; '*' marks the best
+    point of each (env, estimator)."""
+    rows = result.summary(last)
+    names = list(result.axes)
+    best = set()
+    for key in {(r["env"], r["estimator"]) for r in rows}:
+        ok = [i for i, r in enumerate(rows) if (r["env"], r["estimator"]) == key
+              and math.isfinite(r["reward_mean"])]
+        if ok:
+            best.add(max(ok, key=lambda i: rows[i]["reward_mean"]))
+    cells = [[_show_value(r[n]) for n in names] for r in rows]
+    widths = [max([len(n)] + [len(c[j]) for c in cells]) for j, n in enumerate(names)]
+    reward_head = f"reward (last {min(last, result.config.epochs)}) ± 95% CI"
+    lines = ["  ".join(n.ljust(w) for n, w in zip(names, widths)) +
+             f"  {reward_head:>28}  {'diverged':>8}  best"]
+    for i, (r, c) in enumerate(zip(rows, cells)):
+        reward = f"{r['reward_mean']:.1f} ± {r['reward_ci95']:.1f}"
+        lines.append("  ".join(x.ljust(w) for x, w in zip(c, widths)) +
+                     f"  {reward:>28}  {len(r['diverged_runs']):>4}/{r['num_runs']:<3}"
+                     f"  {'*' if i in best else ''}".rstrip())
+    return lines
+
+
+# ----------------------------------------------------------------------------------------------
 # Starting a command
 # ----------------------------------------------------------------------------------------------
 def command_parser(prog: str, description: str, epilog: str, out_default: str,
-                   exclude=()) -> Parser:
-    """The flags jaxmvd.run and jaxmvd.reproduce share: every Config field (less `exclude`),
-    --preset, --seed, --chunk-epochs and --out."""
+                   exclude=(), lists: bool = False) -> Parser:
+    """The flags every command shares: every Config field (less `exclude`; comma lists of
+    values if `lists`), --preset, --seed, --chunk-epochs, --no-compile-cache and --out."""
     parser = Parser(prog=prog, allow_abbrev=False, description=description, epilog=epilog)
-    add_config_flags(parser, exclude=exclude)
+    add_config_flags(parser, exclude=exclude, lists=lists)
     add_common_flags(parser)
+    add_compile_cache_flag(parser)
     parser.add_argument("--out", default=None, metavar="DIR",
                         help=f"output folder, which must not exist (default: {out_default})")
     return parser
 
 
-def use_all_cores() -> None:
-    """Ask XLA for one CPU device per core, unless XLA_FLAGS already sets a count: the trainer
-    shards its runs over the devices, so every core works (measured on 2 cores: Pendulum MVD,
-    30 runs, 42 -> 17 ms per epoch). It has no effect once JAX has started its backends, and
-    none on an accelerator, whose devices are used as they are."""
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_force_host_platform_device_count" not in flags:
-        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={cores or 1}"
+def add_compile_cache_flag(parser: argparse.ArgumentParser) -> None:
+    from jaxmvd.backend import NO_CACHE_VARIABLE, default_cache_dir
+    parser.add_argument("--no-compile-cache", action="store_true",
+                        help="do not use JAX's persistent compilation cache (default: on, in "
+                             f"{default_cache_dir()}; {NO_CACHE_VARIABLE}=1 turns it off too)")
+
+
+def use_compile_cache(args) -> None:
+    """JAX's persistent compilation cache in the per-user folder, unless --no-compile-cache or
+    JAXMVD_NO_COMPILE_CACHE: a second invocation loads the executables the first compiled. A
+    cache folder that cannot be created only costs the compile time."""
+    from jaxmvd import backend
+    if getattr(args, "no_compile_cache", False) or backend.compile_cache_disabled_by_env():
+        return
+    try:
+        backend.enable_compilation_cache()
+    except OSError as err:
+        print(f"warning: no compilation cache ({_one_line(err)})", file=sys.stderr)
 
 
 def start_command(build, argv):
-    """What `jaxmvd.run` and `jaxmvd.reproduce` do first: one CPU device per core (before JAX
-    starts), parse argv with the parser `build()` makes, quiet the NaN statistics warnings.
-    Returns (args, prog)."""
-    use_all_cores()
+    """What every command does first: parse argv with the parser `build()` makes, quiet the NaN
+    statistics warnings, turn on the persistent compilation cache. (One CPU device per core is `import jaxmvd`'s doing:
+    `jaxmvd.backend.use_all_cores`.) Returns (args, prog)."""
     parser = build()
     args = parser.parse_args(argv)
     quiet_nan_statistics()
+    use_compile_cache(args)
     return args, parser.prog

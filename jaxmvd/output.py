@@ -143,6 +143,46 @@ def write_run(folder, results: Sequence, *, seed: int, command=None) -> None:
     plots.plot_grad_variance(results, folder / "grad_variance.png")
 
 
+def _axis_array(values) -> np.ndarray:
+    """An axis' values as an npz-able array: numbers or strings as they are, else their repr."""
+    try:
+        arr = np.asarray(values)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.dtype == object:
+        arr = np.array([repr(v) if not isinstance(v, str) else v for v in values])
+    return arr
+
+
+def write_sweep(folder, result, *, seed: int, preset: str, command=None) -> None:
+    """A sweep's folder: config.json (base config, axes, seed, versions, device, machine,
+    command), sweep.csv (one row per point), results.npz (every Result array with the grid's
+    axes in front, and "axis/<name>" the axis values), summary.json ({"axes", "points": rows,
+    "best": {"<env>/<estimator>": row}}) and sensitivity.png."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    axes = {k: list(v) for k, v in result.axes.items()}
+    write_json(folder / "config.json", dict(
+        base_config=result.config.to_dict(), axes=axes, axis_order=list(axes),
+        grid_shape=list(result.shape), seed=seed, preset=preset, timings=result.timings,
+        versions=versions(), device=device_info(), machine=machine_info(),
+        command=list(sys.argv) if command is None else list(command)))
+    result.to_csv(folder / "sweep.csv")
+    arrays = {f"axis/{k}": _axis_array(v) for k, v in result.axes.items()}
+    arrays.update({name: np.asarray(a) for name, a in result.arrays.items()})
+    arrays["axes"] = np.array(list(result.axes))
+    np.savez(folder / "results.npz", **arrays)
+    rows = result.summary()
+    best = {}
+    for row in rows:
+        key = f"{row['env']}/{row['estimator']}"
+        if math.isfinite(row["reward_mean"]) and (
+                key not in best or row["reward_mean"] > best[key]["reward_mean"]):
+            best[key] = row
+    write_json(folder / "summary.json", dict(axes=axes, points=rows, best=best))
+    plots.plot_sensitivity(result, folder / "sensitivity.png")
+
+
 def load_results(folder) -> dict:
     """{estimator: {array name: array}} from a folder's results.npz, in either layout."""
     with np.load(Path(folder) / "results.npz") as data:
@@ -152,5 +192,5 @@ def load_results(folder) -> dict:
         return {k: {name: data[f"{k}/{name}"] for name in ARRAYS} for k in kinds}
 
 
-__all__ = ["atomic_folder", "write_run", "load_results", "write_json", "jsonable",
+__all__ = ["atomic_folder", "write_run", "write_sweep", "load_results", "write_json", "jsonable",
            "machine_info", "versions", "device_info", "cpu_model"]

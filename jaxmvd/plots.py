@@ -156,5 +156,89 @@ def plot_grad_variance(results: Sequence, path, *, title=None) -> None:
     _save(fig, path)
 
 
-__all__ = ["plot_returns", "plot_grad_variance", "rolling_mean", "mean_ci_per_epoch",
+def _log_axis(name: str, values) -> bool:
+    """Step sizes (and any positive axis spanning a factor of 20 or more) on a log axis."""
+    nums = [v for v in values if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    if len(nums) != len(values) or not nums or min(nums) <= 0:
+        return False
+    return name.endswith("_lr") or max(nums) / min(nums) >= 20
+
+
+def plot_sensitivity(result, path, *, last: int = 100, title=None) -> None:
+    """The reward (mean of the last `last` epochs, ± 95% CI over seeds) against each swept value
+    of a `SweepResult`: a row of panels per env, a panel per swept axis, a line per estimator.
+
+    Along one axis the other swept axes are held at the values of that estimator's best point
+    (a profile through the best point). A point where some runs diverged is drawn with a red
+    ring and left out of the mean; one where all did is a red cross at the panel's foot.
+    """
+    axes = result.axes
+    rows = result.summary(last)
+    envs = list(axes.get("env", (result.config.env,)))
+    kinds = list(axes.get("estimator", (result.config.estimator,)))
+    swept = [n for n, v in axes.items() if n not in ("env", "estimator") and len(v) > 1]
+    swept = swept or ["estimator"]
+    fig, grid = plt.subplots(len(envs), len(swept), squeeze=False,
+                             figsize=(FIGSIZE[0] * (0.75 if len(swept) > 1 else 1.0) * len(swept),
+                                      FIGSIZE[1] * (0.85 if len(envs) > 1 else 1.0) * len(envs)))
+    marked = set()
+    for r, env in enumerate(envs):
+        for c, name in enumerate(swept):
+            ax = grid[r][c]
+            values = list(axes[name]) if name in axes else kinds
+            log = _log_axis(name, values)
+            numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+            xs = values if numeric else list(range(len(values)))
+            lows = []
+            for i, kind in enumerate(kinds):
+                mine = [row for row in rows if row.get("env", env) == env
+                        and row.get("estimator", kind) == kind]
+                ok = [row for row in mine if np.isfinite(row["reward_mean"])]
+                if not mine:
+                    continue
+                best = max(ok, key=lambda row: row["reward_mean"]) if ok else mine[0]
+                line = []
+                for v in values:
+                    want = {n: best[n] for n in swept if n != name and n in axes}
+                    want[name] = v
+                    hit = [row for row in mine if all(row[k] == w for k, w in want.items())]
+                    line.append(hit[0] if hit else None)
+                if name == "estimator":
+                    line = [row if row is not None and row["estimator"] == kind else None
+                            for row in line]
+                y = np.array([row["reward_mean"] if row else np.nan for row in line], float)
+                h = np.array([row["reward_ci95"] if row else np.nan for row in line], float)
+                color = _color(kind, i)
+                ax.errorbar(xs, y, yerr=np.where(np.isfinite(h), h, 0.0), color=color,
+                            marker="o", markersize=4, capsize=3, linewidth=1.5,
+                            label=estimator_label(kind))
+                lows.extend((y - np.where(np.isfinite(h), h, 0.0))[np.isfinite(y)])
+                for x, yy, row in zip(xs, y, line):
+                    if row and row["diverged_runs"] and np.isfinite(yy):
+                        ax.plot([x], [yy], marker="o", markersize=11, markerfacecolor="none",
+                                markeredgecolor="red", linestyle="none",
+                                label=None if "some" in marked else "some runs diverged")
+                        marked.add("some")
+                    elif row and not np.isfinite(yy):
+                        ax.plot([x], [0.02], marker="X", markersize=9, color="red",
+                                linestyle="none", transform=ax.get_xaxis_transform(),
+                                label=None if "all" in marked else "all runs diverged")
+                        marked.add("all")
+            if log:
+                ax.set_xscale("log")
+            if not numeric:
+                ax.set_xticks(xs, [str(v) for v in values])
+            ax.set_xlabel(name)
+            ax.set_ylabel(f"reward (last {min(last, result.config.epochs)} epochs) ± 95% CI"
+                          if c == 0 else "")
+            ax.set_title(env_label(env), fontsize="medium")
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize="small", loc="best")
+    first = result.configs.flat[0]
+    fig.suptitle(title or f"Sensitivity: {runs_text(first)} per point; other axes at each "
+                          f"estimator's best", fontsize="medium")
+    _save(fig, path)
+
+
+__all__ = ["plot_returns", "plot_grad_variance", "plot_sensitivity", "rolling_mean", "mean_ci_per_epoch",
            "estimator_label", "env_label", "runs_text", "plural"]

@@ -456,7 +456,7 @@ def _warn_if_one_core(devices) -> None:
 
 
 def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, devices=None,
-             chunk: Optional[int] = None, callback=None, group_lanes: int = GROUP_LANES):
+             chunk: Optional[int] = None, callback=None, group_lanes: Optional[int] = None):
     """Run every lane of one program: the executor behind `train` and `sweep`.
 
     keys: (N,) run keys, one per lane. lane_values: Config leaf name -> (N,) values, one per lane
@@ -470,7 +470,7 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
     chunk = min(cfg.epochs if chunk is None else int(chunk), cfg.epochs)
     devices = tuple(jax.devices() if devices is None else devices)
     mesh = Mesh(np.array(devices), ("runs",))
-    n_pad, groups = _layout(n, len(devices), group_lanes)
+    n_pad, groups = _layout(n, len(devices), group_lanes or GROUP_LANES)
     rbf = runner.rbf(cfg)
     if n_pad > n:  # padding lanes: more keys from the same root, the last lane's values
         keys = jnp.concatenate([keys, jax.random.split(keys[-1], n_pad - n)])

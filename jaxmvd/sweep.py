@@ -1,0 +1,83 @@
+"""`python -m jaxmvd.sweep`: a grid of settings as one computation (`jaxmvd.sweep`), one folder.
+
+    python -m jaxmvd.sweep --env pendulum --estimator sf,mvd --actor-lr 1e-5,3e-5,1e-4,3e-4,1e-3
+    python -m jaxmvd.sweep --env pendulum,mountaincar --estimator sf,mvd --critic-lr 1e-3,5e-3 \\
+        --seeds 5 --repeats 1 --epochs 200
+
+Every `Config` flag takes one value (it overrides the preset) or a comma list (an axis of the
+grid); `--preset paper` (default) or `none` as for `python -m jaxmvd.run`. All points use the
+same root key (--seed): they differ only by their settings. Progress goes to stderr; stdout gets
+one line per point (reward ± 95% CI, diverged runs; '*' marks each env and estimator's best) and
+the folder's name. The folder appears whole, or not at all:
+
+- config.json: the base config, the axes, seed, preset, versions, device, machine, command;
+- sweep.csv: one row per point (axis values and `Result.summary()`'s fields);
+- results.npz: every Result array with the grid's axes in front, "axis/<name>" the values;
+- summary.json: {"axes", "points": the rows, "best": {"<env>/<estimator>": row}};
+- sensitivity.png: the reward ± 95% CI against each swept value, a line per estimator.
+
+Exit status: 0 done; 2 a usage error (one line on stderr naming the flag); 130 interrupted.
+
+This module has the name of the function `jaxmvd.sweep`; once it is imported, the package
+attribute `jaxmvd.sweep` is this module, which is callable as that function (see the end).
+"""
+from __future__ import annotations
+
+import sys
+import types
+
+from jaxmvd import sweeps as _sweeps
+from jaxmvd.cli import (UsageError, check_args, check_out, check_sweep_config, command_parser,
+                        default_out, interrupted_exit, start_command, sweep_config, sweep_table,
+                        terminate_as_interrupt, train_sweep, usage_exit)
+
+
+def build_parser():
+    return command_parser(
+        "python -m jaxmvd.sweep",
+        "Train a grid of settings (the product of every comma list given) as one computation "
+        "per combination of static fields, and write a folder with the sensitivity figure.",
+        "Output folder: config.json, sweep.csv, results.npz, summary.json, sensitivity.png. "
+        "Exit status 2: usage error; 130: interrupted (nothing written).",
+        "runs/sweep-<env>-<estimators>-<time>", lists=True)
+
+
+def main(argv=None) -> int:
+    args, prog = start_command(build_parser, argv)
+    command = prog.split() + list(sys.argv[1:] if argv is None else argv)
+    try:
+        check_args(args)
+        cfg, axes = sweep_config(args)
+        axes = check_sweep_config(cfg, axes)
+        out = check_out(args.out or default_out("sweep", "+".join(axes["env"]),
+                                                "+".join(axes["estimator"])))
+    except UsageError as err:
+        return usage_exit(prog, err)
+
+    try:
+        with terminate_as_interrupt():
+            result = train_sweep(cfg, axes, args.seed, args.chunk_epochs)
+            from jaxmvd.output import atomic_folder, write_sweep
+            with atomic_folder(out) as tmp:
+                write_sweep(tmp, result, seed=args.seed, preset=args.preset, command=command)
+    except KeyboardInterrupt as err:
+        return interrupted_exit(prog, err)
+
+    for line in sweep_table(result):
+        print(line)
+    print(f"results: {out}")
+    return 0
+
+
+class _CallableModule(types.ModuleType):
+    """`jaxmvd.sweep(cfg, key, **axes)` keeps working after `import jaxmvd.sweep` has replaced
+    the package's attribute (the function) by this module."""
+
+    def __call__(self, *args, **kwargs):
+        return _sweeps.sweep(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
+
+if __name__ == "__main__":
+    sys.exit(main())
