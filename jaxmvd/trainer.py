@@ -19,6 +19,7 @@ import dataclasses
 import functools
 import math
 import time
+import typing
 import warnings
 from typing import Any, Callable, Optional
 
@@ -407,13 +408,30 @@ def _layout(n: int, num_devices: int, group_lanes: int = GROUP_LANES):
     return per_device * num_devices, groups
 
 
+@functools.lru_cache(maxsize=None)
+def _float_fields() -> frozenset:
+    """The Config fields typed float (or Optional[float])."""
+    hints = typing.get_type_hints(Config)
+    return frozenset(name for name, hint in hints.items()
+                     if hint is float or float in typing.get_args(hint))
+
+
+def _canonical(name: str, x) -> np.ndarray:
+    """A leaf value as a strongly typed NumPy value: float32 for a float field (an int given
+    for it too), else JAX's canonical dtype of its own."""
+    x = np.asarray(x)
+    if name in _float_fields():
+        return x.astype(np.float32)
+    return x.astype(jax.dtypes.canonicalize_dtype(x.dtype))
+
+
 def _leaf_args(cfg: Config) -> Config:
-    """cfg with every leaf a strongly typed NumPy scalar or array (float32, int32, bool), so that
-    Python floats, NumPy float64s and float32s all meet the same compiled executable."""
-    def canonical(x):
-        x = np.asarray(x)
-        return x.astype(jax.dtypes.canonicalize_dtype(x.dtype))
-    return jax.tree.map(canonical, cfg)
+    """cfg with every leaf a strongly typed NumPy scalar (float32 for the float fields), so
+    that Python floats and ints, NumPy float64s and float32s all meet the same compiled
+    executable."""
+    leaves = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)
+              if not f.metadata.get("static") and getattr(cfg, f.name) is not None}
+    return cfg.replace(**{name: _canonical(name, v) for name, v in leaves.items()})
 
 
 def _env_key(env, spec):
@@ -464,8 +482,7 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
     maps each of `_Run.epoch`'s output names to an (N, epochs) NumPy array, theta and eta are
     the final weights (N, *rbf.shape).
     """
-    lane_values = {k: np.asarray(v, np.float32) if np.asarray(v).dtype.kind == "f"
-                   else np.asarray(v) for k, v in (lane_values or {}).items()}
+    lane_values = {k: _canonical(k, v) for k, v in (lane_values or {}).items()}
     n = keys.shape[0]
     chunk = min(cfg.epochs if chunk is None else int(chunk), cfg.epochs)
     devices = tuple(jax.devices() if devices is None else devices)
