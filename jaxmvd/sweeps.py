@@ -251,15 +251,15 @@ def _plan(cfg: Config, axes: dict, brax_env, max_weight_bytes):
             try:
                 env = check(base.replace(**leaf), env)
             except ValueError as err:
-                raise ValueError(f"sweep point {_fmt_point({**fixed, **leaf})}: {err}") \
+                raise ValueError(f"{err} (sweep point {_fmt_point({**fixed, **leaf})})") \
                     from None
         per_point = _weight_bytes(base, env)
         if per_point > max_weight_bytes:
             raise ValueError(
-                f"sweep point {_fmt_point(fixed) or 'cfg'}: the weights of {base.num_runs} runs "
-                f"x {per_point // (8 * base.num_runs)} features x 2 (actor, critic) float32 "
-                f"take {per_point / 2**30:.2f} GiB, more than max_weight_bytes="
-                f"{max_weight_bytes / 2**30:.2f} GiB")
+                f"the weights of {base.num_runs} runs x {per_point // (8 * base.num_runs)} "
+                f"features x 2 (actor, critic) float32 take {per_point / 2**30:.2f} GiB, more "
+                f"than max_weight_bytes={max_weight_bytes / 2**30:.2f} GiB"
+                + (f" (sweep point {_fmt_point(fixed)})" if fixed else ""))
         size = min(len(leaf_points), max(1, max_weight_bytes // per_point))
         batches = [leaf_points[i:i + size] for i in range(0, len(leaf_points), size)]
         plans.append((fixed, base, env, batches, size))

@@ -333,3 +333,112 @@ def test_chunks_divide_the_epochs_where_they_can():
     from jaxmvd.cli import auto_chunk
     assert [auto_chunk(n) for n in (1, 3, 60, 500, 1000)] == [1, 1, 2, 10, 20]
     assert auto_chunk(499) == 10  # prime: one shorter last chunk beats 499 chunks of one
+
+
+# ----------------------------------------------------------------------------------------------
+# python -m jaxmvd.sweep
+# ----------------------------------------------------------------------------------------------
+def test_sweep_writes_the_folder_table_and_figure(tmp_path):
+    out, cache = tmp_path / "out", tmp_path / "xdg"
+    env = dict(_env(), XDG_CACHE_HOME=str(cache))
+    proc = subprocess.run(
+        _command("jaxmvd.sweep", "--env", "pendulum", "--estimator", "sf,mvd", "--actor-lr",
+                 "1e-3,3e-2", "--seeds", 2, "--repeats", 1, "--epochs", 3, "--rbf-per-dim", 4,
+                 "--episode-length", 30, "--out", out),
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert_no_traceback(proc.stderr)
+    assert "sweep: 4 points (estimator 2 x actor_lr 2)" in proc.stderr
+    assert "[1/2] pendulum-v0 sf: epoch 3/3" in proc.stderr
+    assert "[2/2] pendulum-v0 mvd: epoch 3/3" in proc.stderr
+
+    lines = proc.stdout.splitlines()
+    assert len(lines) == 6 and lines[-1] == f"results: {out}", proc.stdout
+    assert lines[0].split()[:3] == ["env", "estimator", "actor_lr"] and "95% CI" in lines[0]
+    rows = [ln.split() for ln in lines[1:5]]
+    assert [r[:3] for r in rows] == [["pendulum-v0", "sf", "0.001"], ["pendulum-v0", "sf", "0.03"],
+                                     ["pendulum-v0", "mvd", "0.001"],
+                                     ["pendulum-v0", "mvd", "0.03"]]
+    for kind in ("sf", "mvd"):  # exactly one best per estimator, the largest reward
+        mine = [(float(r[3]), r[-1] == "*") for r in rows if r[1] == kind]
+        assert sum(star for _, star in mine) == 1
+        assert max(mine)[1], mine
+
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "xdg"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "config.json", "results.npz", "sensitivity.png", "summary.json", "sweep.csv"]
+    config = json.loads((out / "config.json").read_text())
+    assert config["axes"] == {"env": ["pendulum-v0"], "estimator": ["sf", "mvd"],
+                              "actor_lr": [1e-3, 3e-2]}
+    assert Config(**config["base_config"]) == Config.paper(
+        "pendulum", "sf", num_seeds=2, num_repeats=1, epochs=3, rbf_per_dim=4, episode_length=30)
+    with np.load(out / "results.npz") as data:
+        assert data["returns"].shape == (1, 2, 2, 2, 1, 3)
+        assert data["diverged_epoch"].shape == (1, 2, 2, 2, 1)
+        assert list(data["axis/estimator"]) == ["sf", "mvd"]
+        np.testing.assert_allclose(data["axis/actor_lr"], [1e-3, 3e-2])
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(summary["points"]) == 4 and set(summary["best"]) == {"pendulum-v0/sf",
+                                                                     "pendulum-v0/mvd"}
+    assert (out / "sweep.csv").read_text().splitlines()[0].startswith("env,estimator,actor_lr,")
+    import matplotlib.image as mpimg
+    assert (out / "sensitivity.png").read_bytes()[:8] == PNG_SIGNATURE
+    assert mpimg.imread(out / "sensitivity.png")[..., :3].std() > 0.05
+    # The persistent compilation cache was on, in the per-user folder.
+    assert any(p.name.startswith("jit_grouped_chunk") for p in (cache / "jaxmvd").iterdir())
+
+
+SWEEP_USAGE_ERRORS = [
+    (["--actor-lr", "1e-3,x"], "--actor-lr", "not a number"),
+    (["--actor-lr", "1e-3,1e-3"], "--actor-lr", "twice"),
+    (["--actor-lr", "1e-3,-1"], "--actor-lr", "must be >= 0"),
+    (["--gamma", "0.9,"], "--gamma", "empty item"),
+    (["--estimator", "sf,foo"], "--estimator", "allowed"),
+    (["--env", "pendulum,pendulum-v0"], "--env", "twice"),
+    (["--mvd-constant", "maybe"], "--mvd-constant", "true or false"),
+    (["--epochs", "3,0"], "--epochs", "must be an integer >= 1"),
+    (["--rbf-per-dim", "4,5000"], "--rbf-per-dim", "GiB"),
+]
+
+
+@pytest.mark.parametrize("argv, flag, text", SWEEP_USAGE_ERRORS,
+                         ids=[" ".join(c[0]) for c in SWEEP_USAGE_ERRORS])
+def test_sweep_usage_errors_are_one_line(argv, flag, text, tmp_path, capsys, monkeypatch):
+    from jaxmvd.sweep import main
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("JAXMVD_NO_COMPILE_CACHE", "1")
+    code, out, err = _main_in_process(main, argv, capsys)
+    assert code == 2 and out == "", (code, out, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and f"argument {flag}:" in lines[0] and text in lines[0], err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sweep_module_keeps_jaxmvd_sweep_callable():
+    import jaxmvd
+    import jaxmvd.sweep  # noqa: F401  (replaces the package attribute by the module)
+    from jaxmvd.sweeps import sweep as function
+    assert callable(jaxmvd.sweep)
+    with pytest.raises(ValueError, match="unknown sweep axis"):
+        jaxmvd.sweep(Config(), 0, bogus=[1])
+    assert jaxmvd.sweeps.sweep is function
+
+
+def test_compile_cache_flag_and_variable_turn_it_off(tmp_path):
+    from jaxmvd import backend, cli
+    args = type("Args", (), {"no_compile_cache": True})()
+    before = os.environ.get("XDG_CACHE_HOME")
+    try:
+        os.environ["XDG_CACHE_HOME"] = str(tmp_path)
+        cli.use_compile_cache(args)
+        args.no_compile_cache = False
+        os.environ[backend.NO_CACHE_VARIABLE] = "1"
+        cli.use_compile_cache(args)
+        assert not (tmp_path / "jaxmvd").exists()
+        assert backend.default_cache_dir() == tmp_path / "jaxmvd"
+    finally:
+        os.environ.pop(backend.NO_CACHE_VARIABLE, None)
+        if before is None:
+            os.environ.pop("XDG_CACHE_HOME", None)
+        else:
+            os.environ["XDG_CACHE_HOME"] = before
