@@ -514,6 +514,11 @@ def train_sweep(cfg: Config, axes: dict, seed: int, chunk_epochs=None, stream=No
     return result
 
 
+def _fmt_reward(x) -> str:
+    """One decimal, or three significant digits for a number too large to read that way."""
+    return f"{x:.1f}" if not math.isfinite(x) or abs(x) < 1e6 else f"{x:.3g}"
+
+
 def sweep_table(result, last: int = 100) -> list[str]:
     """One line per point: the axis values, reward ± 95% CI, diverged runs; '*' marks the best
     point of each (env, estimator)."""
@@ -531,7 +536,7 @@ def sweep_table(result, last: int = 100) -> list[str]:
     lines = ["  ".join(n.ljust(w) for n, w in zip(names, widths)) +
              f"  {reward_head:>28}  {'diverged':>8}  best"]
     for i, (r, c) in enumerate(zip(rows, cells)):
-        reward = f"{r['reward_mean']:.1f} ± {r['reward_ci95']:.1f}"
+        reward = f"{_fmt_reward(r['reward_mean'])} ± {_fmt_reward(r['reward_ci95'])}"
         lines.append("  ".join(x.ljust(w) for x, w in zip(c, widths)) +
                      f"  {reward:>28}  {len(r['diverged_runs']):>4}/{r['num_runs']:<3}"
                      f"  {'*' if i in best else ''}".rstrip())

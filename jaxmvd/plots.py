@@ -164,13 +164,41 @@ def _log_axis(name: str, values) -> bool:
     return name.endswith("_lr") or max(nums) / min(nums) >= 20
 
 
+def _robust_limits(values):
+    """y-limits that hold the typical points: those beyond 5 interquartile ranges of the middle
+    half (a run that blew up to 1e31 without a NaN) are left outside and drawn at the edge."""
+    v = np.asarray([x for x in values if np.isfinite(x)], float)
+    if not v.size:
+        return None
+    q1, q3 = np.percentile(v, [25, 75])
+    spread = max(q3 - q1, 1e-6 * max(abs(q1), abs(q3), 1.0))
+    kept = v[(v >= q1 - 5 * spread) & (v <= q3 + 5 * spread)]
+    lo, hi = kept.min(), kept.max()
+    pad = max(0.08 * (hi - lo), 1e-6 * max(abs(lo), abs(hi), 1.0))
+    return lo - pad, hi + pad
+
+
+def _dodge(xs, i, count, log, numeric):
+    """Shift estimator i's x positions a little, so that error bars at the same value do not
+    hide each other."""
+    offset = i - (count - 1) / 2
+    if not numeric:
+        return [x + 0.06 * offset for x in xs]
+    if log:
+        return [x * 10 ** (0.015 * offset) for x in xs]
+    span = (max(xs) - min(xs)) or 1.0
+    return [x + 0.008 * span * offset for x in xs]
+
+
 def plot_sensitivity(result, path, *, last: int = 100, title=None) -> None:
     """The reward (mean of the last `last` epochs, ± 95% CI over seeds) against each swept value
     of a `SweepResult`: a row of panels per env, a panel per swept axis, a line per estimator.
 
     Along one axis the other swept axes are held at the values of that estimator's best point
     (a profile through the best point). A point where some runs diverged is drawn with a red
-    ring and left out of the mean; one where all did is a red cross at the panel's foot.
+    ring (those runs are left out of the mean); one where all did is a red cross at the
+    panel's foot. A mean far outside the others (a run that blew up without a NaN) is drawn as
+    a triangle at the panel's edge, its value written beside it.
     """
     axes = result.axes
     rows = result.summary(last)
@@ -189,7 +217,7 @@ def plot_sensitivity(result, path, *, last: int = 100, title=None) -> None:
             log = _log_axis(name, values)
             numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
             xs = values if numeric else list(range(len(values)))
-            lows = []
+            drawn = []
             for i, kind in enumerate(kinds):
                 mine = [row for row in rows if row.get("env", env) == env
                         and row.get("estimator", kind) == kind]
@@ -209,11 +237,12 @@ def plot_sensitivity(result, path, *, last: int = 100, title=None) -> None:
                 y = np.array([row["reward_mean"] if row else np.nan for row in line], float)
                 h = np.array([row["reward_ci95"] if row else np.nan for row in line], float)
                 color = _color(kind, i)
-                ax.errorbar(xs, y, yerr=np.where(np.isfinite(h), h, 0.0), color=color,
+                at = _dodge(xs, i, len(kinds), log, numeric)
+                ax.errorbar(at, y, yerr=np.where(np.isfinite(h), h, 0.0), color=color,
                             marker="o", markersize=4, capsize=3, linewidth=1.5,
                             label=estimator_label(kind))
-                lows.extend((y - np.where(np.isfinite(h), h, 0.0))[np.isfinite(y)])
-                for x, yy, row in zip(xs, y, line):
+                drawn.append((at, y, color))
+                for x, yy, row in zip(at, y, line):
                     if row and row["diverged_runs"] and np.isfinite(yy):
                         ax.plot([x], [yy], marker="o", markersize=11, markerfacecolor="none",
                                 markeredgecolor="red", linestyle="none",
@@ -224,6 +253,21 @@ def plot_sensitivity(result, path, *, last: int = 100, title=None) -> None:
                                 linestyle="none", transform=ax.get_xaxis_transform(),
                                 label=None if "all" in marked else "all runs diverged")
                         marked.add("all")
+            limits = _robust_limits([v for _, y, _ in drawn for v in y])
+            if limits:
+                ax.set_ylim(limits)
+                for at, y, color in drawn:
+                    for x, yy in zip(at, y):
+                        if np.isfinite(yy) and not limits[0] <= yy <= limits[1]:
+                            edge = 0.03 if yy < limits[0] else 0.97
+                            ax.plot([x], [edge], marker="v" if yy < limits[0] else "^",
+                                    markersize=9, color=color, linestyle="none",
+                                    transform=ax.get_xaxis_transform(), clip_on=False)
+                            ax.annotate(f"{yy:.3g}", (x, edge),
+                                        xycoords=("data", "axes fraction"),
+                                        xytext=(-6, 6 if edge < 0.5 else -12),
+                                        textcoords="offset points", ha="right",
+                                        fontsize="x-small", color=color)
             if log:
                 ax.set_xscale("log")
             if not numeric:
