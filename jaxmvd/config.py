@@ -1,7 +1,8 @@
 """The run configuration: an immutable dataclass registered as a pytree.
 
 Loop sizes and switches are static fields; scalar hyperparameters (learning rates, gamma, sigma,
-RBF width) are pytree leaves, so a sweep over them can be one more `vmap`.
+RBF width) are pytree leaves, so a sweep over them is one more `vmap` (`jaxmvd.sweep`), and a
+`train` call that changes only them reuses the compiled program.
 """
 from __future__ import annotations
 

@@ -2,7 +2,9 @@
 
 Policy pi(a|s) = N(mu = theta . phi(s), sigma^2), critic V(s) = eta . phi(s), phi the RBF
 features (`jaxmvd.features`). `train(cfg, key)` is one jitted computation: every run (seed x
-repeat) is a `vmap` lane and the lanes are sharded over the devices; epochs are a `lax.scan`;
+repeat) is a `vmap` lane and the lanes are sharded over the devices, each device's share in
+groups of at most GROUP_LANES lanes one after the other (a `lax.map`), so that a group's
+weights stay in the CPU's cache; epochs are a `lax.scan`;
 an episode is a `lax.while_loop` over blocks of BLOCK steps (a `lax.scan` each), which stops
 once every lane's episode has terminated; the executed action and the MVD's + and - branch
 actions are one vmapped `env.step` from the same state.
@@ -11,6 +13,12 @@ The trainer sees the environment only through brax's `Env` interface (`reset`, `
 `action_size`) plus what the env says of itself: `observation_low` / `observation_high` (the RBF
 scaling) and `max_episode_steps` (the default episode length); `reset_to` is not needed, since a
 brax `State` is a value and stepping it twice is branching.
+
+`train` and `jaxmvd.sweep` run through one executor, `_execute`: lanes (runs, and for a sweep
+points x runs with one Config leaf value per lane), placed on the devices by `_place_inputs`,
+their outputs fetched by `_fetch_outputs`. Compiled executables are kept in `_COMPILED`, keyed
+by what changes the program (static Config fields, env, lane count, groups, chunk size,
+devices), so that a call differing only in leaf values compiles nothing.
 """
 from __future__ import annotations
 
