@@ -183,6 +183,34 @@ def write_sweep(folder, result, *, seed: int, preset: str, command=None) -> None
     plots.plot_sensitivity(result, folder / "sensitivity.png")
 
 
+def load_sweep(folder):
+    """A `SweepResult` from a sweep folder (config.json and results.npz), e.g. to draw its
+    figure again. Point timings and env_info are not in the folder (NaN, empty); where a static axis
+    changed a size, the arrays keep their padding."""
+    import itertools
+
+    from jaxmvd.config import Config
+    from jaxmvd.sweeps import SweepResult
+
+    folder = Path(folder)
+    meta = json.loads((folder / "config.json").read_text())
+    axes = {name: tuple(meta["axes"][name]) for name in meta["axis_order"]}
+    base = Config(**meta["base_config"])
+    grid = tuple(len(v) for v in axes.values())
+    with np.load(folder / "results.npz") as data:
+        arrays = {k: data[k] for k in data.files if not k.startswith("axis") and k != "axes"}
+    configs, timings, env_info, shapes = (np.empty(grid, object) for _ in range(4))
+    for index in itertools.product(*(range(n) for n in grid)):
+        values = {n: v[i] for (n, v), i in zip(axes.items(), index)}
+        configs[index] = base.replace(**values)
+        timings[index] = dict(compile_seconds=math.nan, run_seconds=math.nan, cpu_seconds=math.nan)
+        env_info[index] = {}
+        shapes[index] = {k: a.shape[len(grid):] for k, a in arrays.items()}
+    return SweepResult(config=base, axes=axes, arrays=arrays, configs=configs,
+                       point_timings=timings, env_info=env_info, shapes=shapes,
+                       timings=meta.get("timings", {}))
+
+
 def load_results(folder) -> dict:
     """{estimator: {array name: array}} from a folder's results.npz, in either layout."""
     with np.load(Path(folder) / "results.npz") as data:
@@ -192,5 +220,5 @@ def load_results(folder) -> dict:
         return {k: {name: data[f"{k}/{name}"] for name in ARRAYS} for k in kinds}
 
 
-__all__ = ["atomic_folder", "write_run", "write_sweep", "load_results", "write_json", "jsonable",
+__all__ = ["atomic_folder", "write_run", "write_sweep", "load_sweep", "load_results", "write_json", "jsonable",
            "machine_info", "versions", "device_info", "cpu_model"]

@@ -164,17 +164,22 @@ def _log_axis(name: str, values) -> bool:
     return name.endswith("_lr") or max(nums) / min(nums) >= 20
 
 
-def _robust_limits(values):
-    """y-limits that hold the typical points: those beyond 5 interquartile ranges of the middle
-    half (a run that blew up to 1e31 without a NaN) are left outside and drawn at the edge."""
-    v = np.asarray([x for x in values if np.isfinite(x)], float)
-    if not v.size:
+def _robust_limits(values, halves):
+    """y-limits that hold the typical points and their bands: means beyond 5 interquartile
+    ranges of the middle half (a run that blew up to 1e31 without a NaN) are left outside and
+    drawn at the edge, and so are bands wider than the kept means' range plus that margin."""
+    v, h = np.asarray(values, float), np.asarray(halves, float)
+    ok = np.isfinite(v)
+    if not ok.any():
         return None
-    q1, q3 = np.percentile(v, [25, 75])
+    q1, q3 = np.percentile(v[ok], [25, 75])
     spread = max(q3 - q1, 1e-6 * max(abs(q1), abs(q3), 1.0))
-    kept = v[(v >= q1 - 5 * spread) & (v <= q3 + 5 * spread)]
-    lo, hi = kept.min(), kept.max()
-    pad = max(0.08 * (hi - lo), 1e-6 * max(abs(lo), abs(hi), 1.0))
+    kept = ok & (v >= q1 - 5 * spread) & (v <= q3 + 5 * spread)
+    lo, hi = v[kept].min(), v[kept].max()
+    bands = kept & np.isfinite(h) & (h <= (hi - lo) + 5 * spread)
+    if bands.any():
+        lo, hi = min(lo, (v - h)[bands].min()), max(hi, (v + h)[bands].max())
+    pad = max(0.05 * (hi - lo), 1e-6 * max(abs(lo), abs(hi), 1.0))
     return lo - pad, hi + pad
 
 
@@ -236,38 +241,43 @@ def plot_sensitivity(result, path, *, last: int = 100, title=None) -> None:
                             for row in line]
                 y = np.array([row["reward_mean"] if row else np.nan for row in line], float)
                 h = np.array([row["reward_ci95"] if row else np.nan for row in line], float)
-                color = _color(kind, i)
-                at = _dodge(xs, i, len(kinds), log, numeric)
-                ax.errorbar(at, y, yerr=np.where(np.isfinite(h), h, 0.0), color=color,
+                drawn.append((kind, _color(kind, i), _dodge(xs, i, len(kinds), log, numeric),
+                              y, h, line))
+            limits = _robust_limits([v for d in drawn for v in d[3]],
+                                    [v for d in drawn for v in d[4]]) or (-np.inf, np.inf)
+            if np.all(np.isfinite(limits)):
+                ax.set_ylim(limits)
+            for kind, color, at, y, h, line in drawn:
+                inside = np.isfinite(y) & (y >= limits[0]) & (y <= limits[1])
+                ax.errorbar(at, np.where(inside, y, np.nan),
+                            yerr=np.where(inside & np.isfinite(h), h, 0.0), color=color,
                             marker="o", markersize=4, capsize=3, linewidth=1.5,
                             label=estimator_label(kind))
-                drawn.append((at, y, color))
-                for x, yy, row in zip(at, y, line):
-                    if row and row["diverged_runs"] and np.isfinite(yy):
-                        ax.plot([x], [yy], marker="o", markersize=11, markerfacecolor="none",
-                                markeredgecolor="red", linestyle="none",
+                for x, yy, ins, row in zip(at, y, inside, line):
+                    if row is None:
+                        continue
+                    where = (x, yy) if ins else None
+                    if np.isfinite(yy) and not ins:  # off the scale: a triangle at the edge
+                        edge = 0.04 if yy < limits[0] else 0.96
+                        where = (x, edge)
+                        ax.plot([x], [edge], marker="v" if yy < limits[0] else "^",
+                                markersize=9, color=color, linestyle="none",
+                                transform=ax.get_xaxis_transform())
+                        ax.annotate(f"{yy:.3g}", (x, edge), xycoords=("data", "axes fraction"),
+                                    xytext=(-8, 4 if edge < 0.5 else -12),
+                                    textcoords="offset points", ha="right",
+                                    fontsize="x-small", color=color)
+                    if row["diverged_runs"] and np.isfinite(yy):
+                        ax.plot([where[0]], [where[1]], marker="o", markersize=12,
+                                markerfacecolor="none", markeredgecolor="red", linestyle="none",
+                                transform=ax.transData if ins else ax.get_xaxis_transform(),
                                 label=None if "some" in marked else "some runs diverged")
                         marked.add("some")
-                    elif row and not np.isfinite(yy):
-                        ax.plot([x], [0.02], marker="X", markersize=9, color="red",
+                    elif not np.isfinite(yy):
+                        ax.plot([x], [0.04], marker="X", markersize=9, color="red",
                                 linestyle="none", transform=ax.get_xaxis_transform(),
                                 label=None if "all" in marked else "all runs diverged")
                         marked.add("all")
-            limits = _robust_limits([v for _, y, _ in drawn for v in y])
-            if limits:
-                ax.set_ylim(limits)
-                for at, y, color in drawn:
-                    for x, yy in zip(at, y):
-                        if np.isfinite(yy) and not limits[0] <= yy <= limits[1]:
-                            edge = 0.03 if yy < limits[0] else 0.97
-                            ax.plot([x], [edge], marker="v" if yy < limits[0] else "^",
-                                    markersize=9, color=color, linestyle="none",
-                                    transform=ax.get_xaxis_transform(), clip_on=False)
-                            ax.annotate(f"{yy:.3g}", (x, edge),
-                                        xycoords=("data", "axes fraction"),
-                                        xytext=(-6, 6 if edge < 0.5 else -12),
-                                        textcoords="offset points", ha="right",
-                                        fontsize="x-small", color=color)
             if log:
                 ax.set_xscale("log")
             if not numeric:
