@@ -21,7 +21,9 @@ import typing
 import warnings
 from pathlib import Path
 
+from jaxmvd import distributed
 from jaxmvd.config import SIGMA_SCHEDULES, Config
+from jaxmvd.distributed import DEFAULT_AUTO_TIMEOUT, DEFAULT_TIMEOUT, parse_address
 from jaxmvd.estimators import ESTIMATORS, check_kind
 from jaxmvd.plots import plural, runs_text
 
@@ -53,7 +55,7 @@ FIELD_HELP = {
 }
 TARGET_CHUNKS = 50        # jitted chunks per cell: a chunk costs one dispatch, nothing more
 PROGRESS_SECONDS = 2.0    # at most one progress line this often (the first and last always)
-EXIT_USAGE, EXIT_INTERRUPTED = 2, 130
+EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
 
 
 class UsageError(Exception):
@@ -166,6 +168,31 @@ def add_common_flags(parser: argparse.ArgumentParser) -> None:
                              f"depend on it (default: about epochs/{TARGET_CHUNKS})")
 
 
+def add_distributed_flags(parser: argparse.ArgumentParser) -> None:
+    """--distributed, or --coordinator/--num-processes/--process-id: one program over several
+    processes and hosts (jax.distributed; docs/distributed.md)."""
+    group = parser.add_argument_group(
+        "several processes or hosts (jax.distributed; see docs/distributed.md)")
+    group.add_argument("--distributed", action="store_true",
+                       help="join a multi-process run whose processes JAX finds itself (a SLURM "
+                            "or Open MPI job: start one process per host or GPU with srun / "
+                            "mpirun); the runs are sharded over the devices of all processes, "
+                            "process 0 writes the folder and prints")
+    group.add_argument("--coordinator", default=None, metavar="HOST:PORT",
+                       help="an explicit multi-process launch: the address of process 0, where "
+                            "it listens (with --num-processes and --process-id)")
+    group.add_argument("--num-processes", type=_parse_int, default=None, metavar="N",
+                       help="processes in an explicit launch (with --coordinator)")
+    group.add_argument("--process-id", type=_parse_int, default=None, metavar="I",
+                       help="this process's id in 0..N-1 in an explicit launch; 0 is the "
+                            "coordinator (with --coordinator)")
+    group.add_argument("--distributed-timeout", type=_parse_int, default=None, metavar="SECONDS",
+                       help="give up, with one line naming the address, when the processes "
+                            "have not all met within this time (default: "
+                            f"{DEFAULT_TIMEOUT} with --coordinator, {DEFAULT_AUTO_TIMEOUT} "
+                            "with --distributed)")
+
+
 def make_config(args, env=None, estimator=None) -> Config:
     """The Config of one cell: the preset, overridden by the flags that were given."""
     given = {f.name: getattr(args, f.name) for f in dataclasses.fields(Config)
@@ -180,6 +207,46 @@ def check_args(args) -> None:
         raise UsageError("--seed", f"seed={args.seed} must be an integer in [0, 2**32)")
     if args.chunk_epochs is not None and args.chunk_epochs < 1:
         raise UsageError("--chunk-epochs", f"chunk_epochs={args.chunk_epochs} must be >= 1")
+    check_distributed_args(args)
+
+
+def check_distributed_args(args) -> None:
+    """The multi-process flags: --distributed alone, or all three of --coordinator,
+    --num-processes and --process-id, with 0 <= id < N."""
+    if not hasattr(args, "distributed"):
+        return
+    explicit = {"--coordinator": args.coordinator, "--num-processes": args.num_processes,
+                "--process-id": args.process_id}
+    given = [flag for flag, value in explicit.items() if value is not None]
+    if args.distributed and given:
+        raise UsageError(given[0], "--distributed finds the processes itself; give either "
+                                   "--distributed or --coordinator, --num-processes and "
+                                   "--process-id, not both")
+    if given and len(given) < 3:
+        missing = [flag for flag in explicit if flag not in given]
+        raise UsageError(given[0], f"an explicit launch needs --coordinator HOST:PORT, "
+                                   f"--num-processes N and --process-id I; missing "
+                                   f"{' and '.join(missing)}")
+    if given:
+        try:
+            parse_address(args.coordinator)
+        except ValueError as err:
+            raise UsageError("--coordinator", f"coordinator={err}") from None
+        if args.num_processes < 1:
+            raise UsageError("--num-processes",
+                             f"num_processes={args.num_processes} must be >= 1")
+        if not 0 <= args.process_id < args.num_processes:
+            raise UsageError("--process-id", f"process_id={args.process_id} must be in 0.."
+                                             f"{args.num_processes - 1} (--num-processes "
+                                             f"{args.num_processes})")
+    if args.distributed_timeout is not None:
+        if not (args.distributed or given):
+            raise UsageError("--distributed-timeout",
+                             "is only used with --distributed or --coordinator")
+        if args.distributed_timeout < 1:
+            raise UsageError("--distributed-timeout",
+                             f"distributed_timeout={args.distributed_timeout} must be >= 1 "
+                             "second")
 
 
 def check_config(cfg: Config) -> None:
@@ -323,7 +390,7 @@ def train_cells(cfgs, seed: int, chunk_epochs=None, stream=None, prefix=lambda i
 
     from jaxmvd import train
 
-    results, stream = [], stream or sys.stderr
+    results, stream = [], stream or info_stream()
     with stop_at_next_chunk(stream) as stop:
         for i, cfg in enumerate(cfgs):
             label = prefix(i) + cell_label(cfg)
@@ -346,7 +413,7 @@ def report_diverged(result, stream=None) -> None:
         print(f"warning: {cell_label(result.config)}: seed {run['seed']} repeat {run['repeat']} "
               f"diverged (NaN or inf) in epoch {run['epoch'] + 1} of {result.config.epochs} "
               f"(diverged_epoch={run['epoch']}); left out of the summary",
-              file=stream or sys.stderr, flush=True)
+              file=stream or info_stream(), flush=True)
 
 
 def quiet_nan_statistics() -> None:
@@ -386,13 +453,74 @@ def interrupted_exit(prog: str, err: KeyboardInterrupt) -> int:
 def command_parser(prog: str, description: str, epilog: str, out_default: str,
                    exclude=()) -> Parser:
     """The flags jaxmvd.run and jaxmvd.reproduce share: every Config field (less `exclude`),
-    --preset, --seed, --chunk-epochs and --out."""
+    --preset, --seed, --chunk-epochs, --out and the multi-process flags."""
     parser = Parser(prog=prog, allow_abbrev=False, description=description, epilog=epilog)
     add_config_flags(parser, exclude=exclude)
     add_common_flags(parser)
     parser.add_argument("--out", default=None, metavar="DIR",
-                        help=f"output folder, which must not exist (default: {out_default})")
+                        help=f"output folder, which must not exist (default: {out_default}); "
+                             "with several processes, process 0 writes it")
+    add_distributed_flags(parser)
     return parser
+
+
+# ----------------------------------------------------------------------------------------------
+# Several processes: join, and let only process 0 speak
+# ----------------------------------------------------------------------------------------------
+class _Null:
+    def write(self, text):
+        return len(text)
+
+    def flush(self):
+        pass
+
+
+def info_stream():
+    """Where progress and warnings go: stderr in process 0 (or a single process), nowhere in the
+    others, which print only errors."""
+    return sys.stderr if distributed.is_main_process() else _Null()
+
+
+def join_processes(args, prog: str) -> bool:
+    """With --distributed or --coordinator: join the multi-process runtime (bounded by
+    --distributed-timeout; one line naming the address and exit status 1 past it) and keep the
+    stdout of process 0 for our own lines. Returns whether this process writes and prints.
+    Raises DistributedError (one line) when JAX refuses to start."""
+    if not (getattr(args, "distributed", False) or getattr(args, "coordinator", None)):
+        return True
+    distributed.initialize(args.coordinator, args.num_processes, args.process_id,
+                           timeout=args.distributed_timeout)
+    main = distributed.is_main_process()
+    _own_stdout(main)
+    return main
+
+
+def _own_stdout(main: bool) -> None:
+    """Gloo, the CPU collectives, writes '[Gloo] Rank 0 is connected to 1 peer ranks...' straight
+    to file descriptor 1. Process 0: descriptor 1 now goes to stderr, and Python's sys.stdout to
+    the real stdout, which thus holds only our table. Other processes: descriptor 1 goes to
+    /dev/null (they print nothing but errors, on stderr)."""
+    sys.stdout.flush()
+    if main:
+        real = os.dup(1)
+        os.dup2(2, 1)
+        sys.stdout = os.fdopen(real, "w", encoding=sys.stdout.encoding,
+                               errors=sys.stdout.errors, buffering=1)
+    else:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, 1)
+        os.close(null)
+
+
+def leave_processes() -> None:
+    """The end of a multi-process command: a barrier with the other processes, so that process 0
+    (which hosts the coordinator) is not gone while another still needs it."""
+    distributed.shutdown()
+
+
+def distributed_exit(prog: str, err: Exception) -> int:
+    print(f"{prog}: error: {_one_line(err)}", file=sys.stderr, flush=True)
+    return EXIT_ERROR
 
 
 def use_all_cores() -> None:

@@ -5,7 +5,8 @@ block finishes; an exception or Ctrl-C removes it. `write_run(folder, results)` 
 with one environment's results (one `Result` per estimator):
 
 - config.json: {"estimators": [...], "configs": {estimator: Config.to_dict()}, "seed",
-  "env_info", "versions" (jax, jaxlib, jaxmvd, ...), "device", "machine", "command"}.
+  "env_info", "versions" (jax, jaxlib, jaxmvd, ...), "device" (platform, kind, name, count: the
+  devices of all processes, processes), "machine" (process 0's), "command"}.
 - results.npz: per estimator returns, eval_returns, grad_variance (num_seeds, num_repeats,
   epochs), diverged_epoch (num_seeds, num_repeats; -1 = never), actor_weights and
   critic_weights (num_seeds, num_repeats, F), and `estimators` (their names). With one
@@ -74,7 +75,7 @@ def device_info() -> dict:
     import jax
     dev = jax.devices()[0]
     return dict(platform=dev.platform, kind=getattr(dev, "device_kind", ""), name=str(dev),
-                count=jax.device_count())
+                count=jax.device_count(), processes=jax.process_count())
 
 
 # ----------------------------------------------------------------------------------------------

@@ -20,9 +20,11 @@ import time
 from pathlib import Path
 
 from jaxmvd.cli import (Parser, UsageError, check_args, check_config, check_out, command_parser,
-                        default_out, interrupted_exit, make_config, start_command,
-                        terminate_as_interrupt, train_cells, usage_exit)
+                        default_out, distributed_exit, interrupted_exit, join_processes,
+                        leave_processes, make_config, start_command, terminate_as_interrupt,
+                        train_cells, usage_exit)
 from jaxmvd.config import Config
+from jaxmvd.distributed import DistributedError
 from jaxmvd.plots import env_label, runs_text
 
 ENVS = ("pendulum", "mountaincar")
@@ -167,18 +169,27 @@ def main(argv=None) -> int:
     except UsageError as err:
         return usage_exit(prog, err)
 
+    try:
+        main_process = join_processes(args, prog)
+    except DistributedError as err:
+        return distributed_exit(prog, err)
     start = time.perf_counter()
     try:
         with terminate_as_interrupt():
             results = train_cells(cfgs, args.seed, args.chunk_epochs,
                                   prefix=lambda i: f"[{i + 1}/{len(cfgs)}] ")
-            from jaxmvd.output import atomic_folder
-            with atomic_folder(out) as tmp:
-                write_reproduction(tmp, dict(zip(keys, results)), seed=args.seed,
-                                   command=command, total_wall=time.perf_counter() - start,
-                                   preset=args.preset)
+            if main_process:
+                from jaxmvd.output import atomic_folder
+                with atomic_folder(out) as tmp:
+                    write_reproduction(tmp, dict(zip(keys, results)), seed=args.seed,
+                                       command=command, total_wall=time.perf_counter() - start,
+                                       preset=args.preset)
     except KeyboardInterrupt as err:
         return interrupted_exit(prog, err)
+    finally:
+        leave_processes()
+    if not main_process:
+        return 0
 
     print((out / "REPRODUCTION.md").read_text().split("## Machines")[0].rstrip())
     print(f"\nresults: {out}")

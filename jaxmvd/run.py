@@ -9,16 +9,23 @@ not given come from the paper preset (`Config.paper`, the default) or from `Conf
 the output folder's name. The folder (`jaxmvd.output`) appears whole when everything is written,
 or not at all.
 
-Exit status: 0 done; 2 a usage error (one line on stderr naming the flag); 130 interrupted.
+Several processes or hosts (`--distributed` under SLURM or Open MPI, or `--coordinator HOST:PORT
+--num-processes N --process-id I`; docs/distributed.md): the runs are sharded over the devices
+of all processes; process 0 writes the folder and prints, the others print only errors.
+
+Exit status: 0 done; 1 the processes could not meet (one line naming the coordinator's address);
+2 a usage error (one line on stderr naming the flag); 130 interrupted.
 """
 from __future__ import annotations
 
 import sys
 
 from jaxmvd.cli import (UsageError, check_args, check_config, check_out, command_parser,
-                        default_out, interrupted_exit, make_config, start_command, table_header,
-                        table_line, terminate_as_interrupt, train_cells, usage_exit)
+                        default_out, distributed_exit, interrupted_exit, join_processes,
+                        leave_processes, make_config, start_command, table_header, table_line,
+                        terminate_as_interrupt, train_cells, usage_exit)
 from jaxmvd.config import Config
+from jaxmvd.distributed import DistributedError
 
 
 def build_parser():
@@ -46,19 +53,27 @@ def main(argv=None) -> int:
         return usage_exit(prog, err)
 
     try:
+        main_process = join_processes(args, prog)
+    except DistributedError as err:
+        return distributed_exit(prog, err)
+    try:
         with terminate_as_interrupt():
             results = train_cells(cfgs, args.seed, args.chunk_epochs)
-            from jaxmvd.output import atomic_folder, write_run
-            with atomic_folder(out) as tmp:
-                write_run(tmp, results, seed=args.seed,
-                          command=prog.split() + list(sys.argv[1:] if argv is None else argv))
+            if main_process:
+                from jaxmvd.output import atomic_folder, write_run
+                with atomic_folder(out) as tmp:
+                    write_run(tmp, results, seed=args.seed,
+                              command=prog.split() + list(sys.argv[1:] if argv is None else argv))
     except KeyboardInterrupt as err:
         return interrupted_exit(prog, err)
+    finally:
+        leave_processes()
 
-    print(table_header(results[0].summary()["last_epochs"]))
-    for r in results:
-        print(table_line(r))
-    print(f"results: {out}")
+    if main_process:
+        print(table_header(results[0].summary()["last_epochs"]))
+        for r in results:
+            print(table_line(r))
+        print(f"results: {out}")
     return 0
 
 

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
+from jaxmvd import distributed
 from jaxmvd import estimators as est
 from jaxmvd.buffered import BufferedWeights
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
@@ -367,6 +368,18 @@ def _runs_mesh(devices, n):
     return mesh, -(-n // len(devices)) * len(devices)
 
 
+def _place(tree, sharding):
+    """Host values every process computed identically -> arrays sharded over the runs mesh (with
+    several processes, each process transfers only its own devices' shards)."""
+    return distributed.put_global(tree, sharding)
+
+
+def _fetch(tree):
+    """Sharded outputs -> complete NumPy arrays, on every process (with several processes, an
+    all-gather; with one, np.asarray)."""
+    return distributed.fetch(tree)
+
+
 def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
           callback: Optional[Callable[[dict], Any]] = None, devices=None) -> Result:
     """Train cfg.num_seeds x cfg.num_repeats independent runs of AC-SF / AC-MVD.
@@ -378,6 +391,11 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     devices: the runs axis is sharded over these (default: all of `jax.devices()`); when the
     number of runs is not a multiple of their count, padding runs are computed and dropped.
     Results do not depend on the devices.
+
+    In a multi-process program (`jaxmvd.distributed.initialize`, i.e. `jax.distributed`), every
+    process calls train with the same arguments; the default devices are those of all processes,
+    each process computes the runs on its own devices, and every process returns the same
+    complete Result (timings: the slowest process's wall time, the CPU time of all processes).
     """
     env = check(cfg, env)
     _root_key(key)
@@ -397,9 +415,8 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     keys = run_keys(key, cfg.num_seeds, cfg.num_repeats)
     if n_pad > n:  # padding runs: more keys from the same root, results dropped
         keys = jnp.concatenate([keys, jax.random.split(keys[-1], n_pad - n)])
-    keys = jax.device_put(keys, runs)
-    theta = jax.device_put(jnp.zeros((n_pad,) + rbf.shape, jnp.float32), runs)  # start at zero
-    eta = jax.device_put(jnp.zeros((n_pad,) + rbf.shape, jnp.float32), runs)
+    zeros = jnp.zeros((n_pad,) + rbf.shape, jnp.float32)   # theta and eta start at zero
+    keys, theta, eta = _place((keys, zeros, zeros), runs)
 
     # Runs are independent: each device runs its own share, with no communication.
     fn = jax.jit(jax.shard_map(runner.chunk, mesh=mesh, in_specs=(P(), P("runs"), P("runs"),
@@ -417,7 +434,7 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
             compile_s += time.perf_counter() - t0
         t0, c0 = time.perf_counter(), time.process_time()
         (theta, eta), out = compiled[size](cfg, keys, theta, eta, ids)
-        out = jax.tree.map(np.asarray, jax.block_until_ready(out))
+        out = _fetch(jax.block_until_ready(out))
         wall += time.perf_counter() - t0
         cpu += time.process_time() - c0
         outs.append(out)
@@ -430,7 +447,7 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
                           mean_return=float(finite.mean()) if finite.size else math.nan))
 
     ret, eval_ret, grad_var, finite = (np.concatenate(x, axis=1)[:n] for x in zip(*outs))
-    theta, eta = theta[:n], eta[:n]
+    theta, eta = (w[:n] for w in _fetch((theta, eta)))
     s, r = cfg.num_seeds, cfg.num_repeats
     bad = ~finite
     diverged = np.where(bad.any(axis=1), bad.argmax(axis=1), -1).reshape(s, r)
@@ -439,10 +456,11 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
         config=cfg,
         returns=ret.reshape(s, r, -1), eval_returns=eval_ret.reshape(s, r, -1),
         grad_variance=grad_var.reshape(s, r, -1),
-        actor_weights=np.asarray(rbf.unpad(theta)).reshape(s, r, -1),
-        critic_weights=np.asarray(rbf.unpad(eta)).reshape(s, r, -1),
+        actor_weights=rbf.unpad(theta).reshape(s, r, -1),
+        critic_weights=rbf.unpad(eta).reshape(s, r, -1),
         diverged_epoch=diverged,
-        timings=dict(compile_seconds=compile_s, run_seconds=wall, cpu_seconds=cpu),
+        timings=distributed.combine_timings(dict(compile_seconds=compile_s, run_seconds=wall,
+                                                 cpu_seconds=cpu)),
         env_info=dict(name=type(base).__name__, episode_length=runner.length,
                       observation_low=runner.low.tolist(), observation_high=runner.high.tolist(),
                       num_features=rbf.num_features),
