@@ -31,7 +31,6 @@ import re
 import socket
 import sys
 import threading
-import time
 from typing import Optional
 
 import numpy as np
