@@ -26,6 +26,7 @@ selects gloo (unless JAX_CPU_COLLECTIVES_IMPLEMENTATION chooses another, e.g. mp
 """
 from __future__ import annotations
 
+import errno
 import os
 import re
 import socket
@@ -70,6 +71,21 @@ def _reachable(address: Optional[str]) -> Optional[bool]:
         return False
 
 
+def _port_in_use(port: int) -> bool:
+    """Whether a socket already listens on `port` here, where process 0's coordinator binds
+    (all addresses, as JAX does)."""
+    for family, host in ((socket.AF_INET6, "::"), (socket.AF_INET, "0.0.0.0")):
+        try:
+            with socket.socket(family, socket.SOCK_STREAM) as s:
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                s.bind((host, port))
+            return False
+        except OSError as err:
+            if err.errno == errno.EADDRINUSE:
+                return True
+    return False  # neither family could be tried: let JAX say what is wrong
+
+
 def _coordinator_address() -> Optional[str]:
     from jax._src import distributed as jax_distributed  # the address JAX settled on
     return getattr(jax_distributed.global_state, "coordinator_address", None)
@@ -99,16 +115,21 @@ def initialize(coordinator: Optional[str] = None, num_processes: Optional[int] =
     explicit coordinator, 300 with auto-detection), the process prints one line naming the
     address to `stream` (stderr) and ends with exit status 1: the main thread is then inside
     JAX's C++ connect, where JAX itself would abort the process with a stack trace.
-    Raises DistributedError when JAX refuses (no cluster detected, called twice).
+    Raises DistributedError when JAX refuses (no cluster detected, called twice) or, in process
+    0, when the coordinator's port is taken.
     """
     import jax
 
     explicit = coordinator is not None
-    if explicit:
-        parse_address(coordinator)
     timeout = int(timeout or (DEFAULT_TIMEOUT if explicit else DEFAULT_AUTO_TIMEOUT))
     if timeout < 1:
         raise ValueError(f"timeout={timeout} must be >= 1 second")
+    if explicit:
+        _, port = parse_address(coordinator)
+        if process_id == 0 and _port_in_use(port):
+            raise DistributedError(f"the coordinator's port {port} (--coordinator {coordinator})"
+                                   " is in use on this host, where process 0 listens; choose "
+                                   "another port")
     if "JAX_CPU_COLLECTIVES_IMPLEMENTATION" not in os.environ:
         # cross-process computations on CPU devices go through gloo (TCP); it is only used by
         # the CPU backend, so setting it costs nothing on GPU or TPU hosts

@@ -199,6 +199,19 @@ def test_unreachable_coordinator_fails_in_bounded_time_with_one_line(tmp_path):
     assert list(tmp_path.iterdir()) == []  # no folder, not even a temporary one
 
 
+def test_coordinator_port_in_use_is_one_error_before_jax_starts():
+    from jaxmvd import distributed
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        with pytest.raises(distributed.DistributedError, match=f"port {port} .* is in use"):
+            distributed.initialize(f"127.0.0.1:{port}", num_processes=2, process_id=0,
+                                   timeout=1)
+    assert not distributed.is_initialized()
+
+
 @pytest.mark.parametrize("argv, flag, words", [
     (["--process-id", "1"], "--process-id", "missing --coordinator and --num-processes"),
     (["--coordinator", "127.0.0.1:1234", "--num-processes", "2"], "--coordinator",
