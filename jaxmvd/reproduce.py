@@ -47,8 +47,8 @@ def build_parser() -> Parser:
         "Reproduce the paper's Table 2 and Figures 1-4: Pendulum and MountainCar, "
         "SF and MVD, with the paper preset (each flag below overrides it).",
         "Writes REPRODUCTION.md, fig1..fig4 PNGs, summary.json and one jaxmvd.run "
-        "folder per environment. Exit status 2: usage error; 130: interrupted "
-        "(nothing written).",
+        "folder per environment. Exit status 1: the processes of a multi-process launch "
+        "did not meet; 2: usage error; 130: interrupted (nothing written).",
         "runs/reproduce-<time>", exclude=("env", "estimator"))
 
 

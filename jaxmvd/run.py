@@ -36,7 +36,8 @@ def build_parser():
         "Output folder: config.json, results.npz, summary.json, returns.png, "
         "grad_variance.png (see jaxmvd.output; with several estimators the npz keys are "
         "prefixed 'sf/', 'mvd/', ... and summary.json maps estimator -> summary). "
-        "Exit status 2: usage error; 130: interrupted (nothing written).",
+        "Exit status 1: the processes of a multi-process launch did not meet; 2: usage error; "
+        "130: interrupted (nothing written).",
         "runs/<env>-<estimators>-<time>")
 
 
