@@ -10,9 +10,11 @@ its own devices. Two helpers carry an array across the process boundary and noth
 - `fetch(tree)`: global `jax.Array`s -> the complete NumPy arrays, on every process (an
   all-gather, `jax.experimental.multihost_utils.process_allgather`).
 
-With one process both are what they replace, `jax.device_put` and `np.asarray`: no copy, no
+With one process both are what they replace, `jax.device_put` and `np.asarray`, and no
 collective. `combine_timings` makes the timings the same on every process (wall: the slowest
 process; CPU: the sum), so that every process returns the same `Result`.
+With several processes, every process calls all three, in the same order (`fetch` and
+`combine_timings` communicate; `put_global` does not, but runs one SPMD program for keys).
 
     import jax, jaxmvd
     from jaxmvd import distributed
@@ -213,13 +215,14 @@ def fetch(tree):
     return jax.tree.map(one, tree)
 
 
-def combine_timings(timings: dict) -> dict:
-    """The same timings on every process: the maximum of wall-clock figures (the slowest
-    process decides) and the sum of `cpu_seconds` (the CPU of every process). With one process
-    the dict as it is."""
+def combine_timings(timings: dict, sharding) -> dict:
+    """The same timings on every process that took part in a computation over `sharding`: the
+    maximum of wall-clock figures (the slowest process decides) and the sum of `cpu_seconds`
+    (the CPU of every process). With one process (a fully addressable sharding: also a
+    process that computed on its own devices alone) the dict as it is."""
     import jax
 
-    if jax.process_count() == 1:
+    if sharding.is_fully_addressable:
         return timings
     from jax.experimental import multihost_utils
 

@@ -264,4 +264,4 @@ def test_one_process_takes_the_plain_path():
     assert isinstance(got, np.ndarray)
     np.testing.assert_array_equal(got, np.asarray(jax.random.key_data(keys)))
     timings = dict(compile_seconds=1.0, cpu_seconds=2.0)
-    assert distributed.combine_timings(timings) is timings
+    assert distributed.combine_timings(timings, sharding) is timings
