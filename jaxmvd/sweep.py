@@ -16,7 +16,11 @@ the folder's name. The folder appears whole, or not at all:
 - summary.json: {"axes", "points": the rows, "best": {"<env>/<estimator>": row}};
 - sensitivity.png: the reward ± 95% CI against each swept value, a line per estimator.
 
-Exit status: 0 done; 2 a usage error (one line on stderr naming the flag); 130 interrupted.
+Several processes or hosts: the --distributed / --coordinator flags of `python -m jaxmvd.run`
+(docs/distributed.md); process 0 writes the folder and prints, the others print only errors.
+
+Exit status: 0 done; 1 the processes of a multi-process launch did not meet; 2 a usage error
+(one line on stderr naming the flag); 130 interrupted.
 
 This module has the name of the function `jaxmvd.sweep`; once it is imported, the package
 attribute `jaxmvd.sweep` is this module, which is callable as that function (see the end).
@@ -28,8 +32,10 @@ import types
 
 from jaxmvd import sweeps as _sweeps
 from jaxmvd.cli import (UsageError, check_args, check_out, check_sweep_config, command_parser,
-                        default_out, interrupted_exit, start_command, sweep_config, sweep_table,
+                        default_out, distributed_exit, interrupted_exit, join_processes,
+                        leave_processes, start_command, sweep_config, sweep_table,
                         terminate_as_interrupt, train_sweep, usage_exit)
+from jaxmvd.distributed import DistributedError
 
 
 def build_parser():
@@ -55,17 +61,25 @@ def main(argv=None) -> int:
         return usage_exit(prog, err)
 
     try:
+        main_process = join_processes(args, prog)
+    except DistributedError as err:
+        return distributed_exit(prog, err)
+    try:
         with terminate_as_interrupt():
             result = train_sweep(cfg, axes, args.seed, args.chunk_epochs)
-            from jaxmvd.output import atomic_folder, write_sweep
-            with atomic_folder(out) as tmp:
-                write_sweep(tmp, result, seed=args.seed, preset=args.preset, command=command)
+            if main_process:
+                from jaxmvd.output import atomic_folder, write_sweep
+                with atomic_folder(out) as tmp:
+                    write_sweep(tmp, result, seed=args.seed, preset=args.preset, command=command)
     except KeyboardInterrupt as err:
         return interrupted_exit(prog, err)
+    finally:
+        leave_processes()
 
-    for line in sweep_table(result):
-        print(line)
-    print(f"results: {out}")
+    if main_process:
+        for line in sweep_table(result):
+            print(line)
+        print(f"results: {out}")
     return 0
 
 

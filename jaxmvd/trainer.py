@@ -36,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
+from jaxmvd import distributed
 from jaxmvd import estimators as est
 from jaxmvd.buffered import BufferedWeights
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
@@ -456,14 +457,17 @@ def _env_key(env, spec):
 
 
 def _place_inputs(mesh, lane_values, keys, theta, eta):
-    """Put the lanes' inputs on the devices: every (N, ...) array split along the runs axis."""
+    """Put the lanes' inputs on the devices: every (N, ...) array split along the runs axis.
+    The values are host values every process computed identically; with several processes
+    (`jaxmvd.distributed`) each process transfers only its own devices' shards."""
     runs = NamedSharding(mesh, P("runs"))
-    return jax.device_put((lane_values, keys, theta, eta), runs)
+    return distributed.put_global((lane_values, keys, theta, eta), runs)
 
 
 def _fetch_outputs(out):
-    """The per-epoch outputs (sharded over the runs axis) as NumPy arrays on the host."""
-    return jax.tree.map(np.asarray, jax.block_until_ready(out))
+    """The per-epoch outputs (sharded over the runs axis) as complete NumPy arrays on the host,
+    on every process (with several processes an all-gather, with one `np.asarray`)."""
+    return distributed.fetch(jax.block_until_ready(out))
 
 
 _ONE_DEVICE_WARNED = False
@@ -542,8 +546,10 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
                           mean_return=float(finite.mean()) if finite.size else math.nan))
     outs = {name: np.concatenate([o[name] for o in outs], axis=1)[:n] for name in outs[0]}
     theta, eta = _fetch_outputs((theta, eta))
-    return outs, theta[:n], eta[:n], dict(compile_seconds=compile_s, run_seconds=wall,
-                                          cpu_seconds=cpu)
+    # With several processes: the slowest process's wall time, the CPU time of all of them.
+    timings = distributed.combine_timings(dict(compile_seconds=compile_s, run_seconds=wall,
+                                               cpu_seconds=cpu), runs)
+    return outs, theta[:n], eta[:n], timings
 
 
 def _make_result(cfg: Config, outs: dict, theta, eta, timings: dict, runner: "_Run",
@@ -593,6 +599,11 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     that differs only in leaf values (actor_lr, gamma, ...) compiles nothing
     (`result.timings["compile_seconds"]` near 0). `jaxmvd.enable_compilation_cache()` keeps them
     across processes too.
+
+    In a multi-process program (`jaxmvd.distributed.initialize`, i.e. `jax.distributed`), every
+    process calls train with the same arguments; the default devices are those of all processes,
+    each process computes the runs on its own devices, and every process returns the same
+    complete Result (timings: the slowest process's wall time, the CPU time of all processes).
     """
     env = check(cfg, env)
     _check_call(key, chunk_epochs, devices)
