@@ -13,8 +13,9 @@ with _contextlib.redirect_stdout(_io.StringIO()):  # brax -> mujoco prints on im
     import envs as _envs  # noqa: F401
 
 from jaxmvd.config import Config
-from jaxmvd.estimators import ESTIMATORS, gaussian_mean_grad
+from jaxmvd.estimators import ESTIMATORS, gaussian_mean_grad, gaussian_std_grad
 from jaxmvd.trainer import Result, check, train
 
 __version__ = "0.1.0"
-__all__ = ["Config", "Result", "train", "check", "gaussian_mean_grad", "ESTIMATORS", "__version__"]
+__all__ = ["Config", "Result", "train", "check", "gaussian_mean_grad", "gaussian_std_grad",
+           "ESTIMATORS", "__version__"]
