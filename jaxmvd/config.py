@@ -15,7 +15,7 @@ import jax
 from jaxmvd.estimators import ESTIMATORS, check_kind
 
 STATIC = {"static": True}
-SIGMA_SCHEDULES = ("std", "variance")
+SIGMA_SCHEDULES = ("std", "variance", "learn")
 # The weights of one run are two float32 tensors of rbf_per_dim ** obs_dim entries.
 MAX_WEIGHT_BYTES = 8 * 2**30
 
@@ -31,6 +31,11 @@ class Config:
       clip_by_global_norm, in closed form for the rank-one updates).
     sigma_init, sigma_final: the policy's standard deviation at the first and last epoch;
       sigma_schedule "std" anneals sigma linearly per epoch, "variance" anneals sigma^2 linearly.
+      "learn": sigma is a learned, state-independent parameter of each run, stored as log sigma,
+      starting at sigma_init and kept >= sigma_final (the floor); every step ascends
+      log sigma <- log sigma + sigma_lr * sigma * [the run's estimate of dQ/dsigma] (clipped by
+      max_grad_norm like the other updates), from the same Q-hat as the mean's update.
+    sigma_lr: the step size of log sigma (used only by sigma_schedule "learn").
     rbf_per_dim, rbf_width: RBF centres per observation dimension and kernel width sigma_r.
     mvd_constant: multiply the MVD update by c = 1/(sqrt(2 pi) sigma), as the paper writes
       (True), or leave it out as the authors' code does (False: an actor step larger by 1/c).
@@ -41,6 +46,9 @@ class Config:
       order). SF's TD error uses the critic before the update either way.
     grad_variance_samples: estimates of dJ/dmu drawn at each epoch's first state for the
       variance probe (the paper's Figures 2 and 4).
+    switch_estimator, switch_epoch: None, or the estimator used from epoch switch_epoch on
+      (epochs before it use `estimator`; the weights and a learned sigma carry over): the
+      paper's Section 7 "start with a cheap SF, then switch to MVD".
     """
 
     env: str = field(default="pendulum", metadata=STATIC)
@@ -62,6 +70,9 @@ class Config:
     bootstrap_on_truncation: bool = field(default=True, metadata=STATIC)
     critic_first: bool = field(default=False, metadata=STATIC)
     grad_variance_samples: int = field(default=10, metadata=STATIC)
+    sigma_lr: float = 1e-3
+    switch_estimator: Optional[str] = field(default=None, metadata=STATIC)
+    switch_epoch: Optional[int] = field(default=None, metadata=STATIC)
 
     @classmethod
     def paper(cls, env: str = "pendulum", estimator: str = "mvd", **overrides) -> "Config":
@@ -94,6 +105,23 @@ class Config:
     def num_runs(self) -> int:
         return self.num_seeds * self.num_repeats
 
+    @property
+    def cell_name(self) -> str:
+        """The estimator, or "sf>mvd@250" for a switch from sf to mvd at epoch 250."""
+        if self.switch_estimator is None:
+            return self.estimator
+        return f"{self.estimator}>{self.switch_estimator}@{self.switch_epoch}"
+
+    def phases(self) -> list:
+        """[(first epoch, number of epochs, Config of the phase)]: one phase, or two for a switch;
+        a phase's Config has no switch and the phase's estimator."""
+        if self.switch_estimator is None:
+            return [(0, self.epochs, self)]
+        first = self.replace(switch_estimator=None, switch_epoch=None)
+        return [(0, self.switch_epoch, first),
+                (self.switch_epoch, self.epochs - self.switch_epoch,
+                 first.replace(estimator=self.switch_estimator))]
+
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
@@ -109,7 +137,7 @@ class Config:
         _check_int("grad_variance_samples", self.grad_variance_samples, 2)
         if self.episode_length is not None:
             _check_int("episode_length", self.episode_length, 1)
-        for name in ("actor_lr", "critic_lr"):
+        for name in ("actor_lr", "critic_lr", "sigma_lr"):
             _check_real(name, getattr(self, name), lo=0.0, lo_open=False)
         _check_real("gamma", self.gamma, lo=0.0, hi=1.0, lo_open=False)
         for name in ("sigma_init", "sigma_final", "rbf_width"):
@@ -122,6 +150,27 @@ class Config:
         for name in ("mvd_constant", "bootstrap_on_truncation", "critic_first"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}={getattr(self, name)!r} must be True or False")
+        self._validate_switch()
+
+    def _validate_switch(self) -> None:
+        kind, epoch = self.switch_estimator, self.switch_epoch
+        if kind is None and epoch is None:
+            return
+        if kind is None:
+            raise ValueError(f"switch_epoch={epoch!r} needs a switch_estimator (one of "
+                             f"{', '.join(ESTIMATORS)}), or set switch_epoch=None")
+        if kind not in ESTIMATORS:
+            raise ValueError(f"switch_estimator={kind!r} is unknown; allowed: "
+                             f"{', '.join(ESTIMATORS)} or None")
+        if kind == self.estimator:
+            raise ValueError(f"switch_estimator={kind!r} is the estimator itself; name another "
+                             "one, or None for no switch")
+        if epoch is None:
+            raise ValueError(f"switch_estimator={kind!r} needs a switch_epoch in "
+                             f"1..{self.epochs - 1} (epochs={self.epochs})")
+        if isinstance(epoch, bool) or not isinstance(epoch, int) or not 1 <= epoch < self.epochs:
+            raise ValueError(f"switch_epoch={epoch!r} must be an integer in 1..{self.epochs - 1} "
+                             f"(epochs={self.epochs})")
 
 
 def _check_int(name, value, lo):

@@ -4,8 +4,13 @@ Policy pi(a|s) = N(mu = theta . phi(s), sigma^2), critic V(s) = eta . phi(s), ph
 features (`jaxmvd.features`). `train(cfg, key)` is one jitted computation: every run (seed x
 repeat) is a `vmap` lane and the lanes are sharded over the devices; epochs are a `lax.scan`;
 an episode is a `lax.while_loop` over blocks of BLOCK steps (a `lax.scan` each), which stops
-once every lane's episode has terminated; the executed action and the MVD's + and - branch
-actions are one vmapped `env.step` from the same state.
+once every lane's episode has terminated; the executed action and the MVD's branch actions (+
+and - for the mean, and M and N for a learned std) are one vmapped `env.step` from the same state.
+
+With sigma_schedule="learn" sigma is a parameter of each run (log sigma, carried between epochs);
+each step updates the critic, the actor's mean and log sigma from the same sample and the same
+Q-hat (see `_Run.step`). A switch of estimator (`Config.switch_estimator`) runs as phases of the
+chunk loop in `train`, each phase compiled with its own estimator (`_chunks`).
 
 The trainer sees the environment only through brax's `Env` interface (`reset`, `step`,
 `action_size`) plus what the env says of itself: `observation_low` / `observation_high` (the RBF
@@ -49,7 +54,12 @@ class Result:
     action after each epoch ("Evaluate policy"). grad_variance: the variance of
     `cfg.grad_variance_samples` actor-gradient estimates dJ/dmu at the epoch's first state, with
     nothing updated (Figures 2 and 4; the estimate is the actor's signal as the update uses it,
-    so with mvd_constant=False it is Q+ - Q-, as the authors' code logs).
+    so with mvd_constant=False it is Q+ - Q-, as the authors' code logs); after a switch, that of
+    the estimator in use. sigma: the policy's std at the start of each epoch (the schedule's
+    value, or the learned sigma). sigma_grad_variance: with sigma_schedule="learn", the variance
+    of as many estimates of dJ/dsigma (`gaussian_std_grad`, the unbiased d/dsigma, not the
+    log-sigma step) at the same state and Q-hat as grad_variance; None when sigma is not
+    learned.
     diverged_epoch: (seed, repeat) -> first epoch with a NaN or inf in the weights or the
     return, -1 if none. actor_weights, critic_weights: final theta and eta, (seed, repeat, F).
     timings: compile_seconds, run_seconds (wall), cpu_seconds (process CPU while running).
@@ -64,6 +74,8 @@ class Result:
     diverged_epoch: np.ndarray
     timings: dict
     env_info: dict
+    sigma: Optional[np.ndarray] = None
+    sigma_grad_variance: Optional[np.ndarray] = None
 
     @property
     def diverged(self) -> bool:
@@ -82,8 +94,10 @@ class Result:
         mean, half = t_ci95(units)
         epochs = self.config.epochs
         runs = self.config.num_runs
+        cfg = self.config
         out = dict(
-            env=self.config.env, estimator=self.config.estimator,
+            env=cfg.env, estimator=cfg.cell_name, switch_estimator=cfg.switch_estimator,
+            switch_epoch=cfg.switch_epoch, sigma_schedule=cfg.sigma_schedule,
             reward_mean=float(mean), reward_ci95=float(half), last_epochs=int(min(last, epochs)),
             ci_units="seeds" if self.config.num_seeds > 1 else "repeats",
             num_runs=runs, diverged_runs=self.diverged_runs(),
@@ -95,6 +109,11 @@ class Result:
             grad_variance_median=float(np.nanmedian(np.where(ok[..., None], self.grad_variance,
                                                              np.nan))) if ok.any() else math.nan,
         )
+        if self.sigma_grad_variance is not None:  # sigma learned
+            final = per_unit(self.sigma[..., -1:], ok)[..., 0]
+            out["sigma_last_epoch_mean"], out["sigma_last_epoch_ci95"] = map(float, t_ci95(final))
+            out["sigma_grad_variance_median"] = float(np.nanmedian(np.where(
+                ok[..., None], self.sigma_grad_variance, np.nan))) if ok.any() else math.nan
         return out
 
 
@@ -146,8 +165,13 @@ def check(cfg: Config, env=None):
     return env
 
 
+def _learns_sigma(cfg: Config) -> bool:
+    return cfg.sigma_schedule == "learn"
+
+
 def _sigma(cfg: Config, epoch):
-    """The policy's std at `epoch`: sigma (or sigma^2) linear from sigma_init to sigma_final."""
+    """The policy's std at `epoch`: sigma (or sigma^2) linear from sigma_init to sigma_final
+    (not used when sigma is learned)."""
     frac = epoch / max(cfg.epochs - 1, 1)
     if cfg.sigma_schedule == "std":
         return cfg.sigma_init + (cfg.sigma_final - cfg.sigma_init) * frac
@@ -222,24 +246,34 @@ class _Run:
         """One time step of Algorithm 1 (sf*) or Algorithm 2 (mvd*), or the pathwise variant.
 
         Carried: theta and eta as one `BufferedWeights` w (the step's rank-one updates go into
-        buffer slot `slot`), the State s_t, its RBF factors g, mu = theta . phi(s_t) and
-        v = V_eta(s_t). The executed action and the MVD's a+ and a- are one vmapped env.step
-        from s_t. One kernel matrix, phi(x) . phi(s') for x the buffered states and s_t and s'
-        the next states, serves every value this step needs: a value under the updated weights
-        is the old value plus c phi(s_t) . phi(s').
+        buffer slot `slot`), the State s_t, its RBF factors g, mu = theta . phi(s_t),
+        v = V_eta(s_t) and sigma. The executed action and the MVD's branch actions are one
+        vmapped env.step from s_t. One kernel matrix, phi(x) . phi(s') for x the buffered states
+        and s_t and s' the next states, serves every value this step needs: a value under the
+        updated weights is the old value plus c phi(s_t) . phi(s').
+
+        Learned sigma (sigma_schedule="learn"): after the critic and the actor's mean, the same
+        step ascends log sigma with the same estimator, at the same a_t, mu(s_t) and sigma, from
+        the same Q-hat (the MVD's M and N branches valued like its + and - ones, so critic_first
+        applies to them too): d/dlog sigma = sigma d/dsigma, clipped, then sigma >= sigma_final.
+        The new sigma acts from the next step on.
         """
-        w, state, g, mu, v, alive, ret = carry
-        t, slot, eps, weib = xs                 # the step's random numbers, drawn up front
+        w, state, g, mu, v, sigma, alive, ret = carry
+        t, slot, eps, weib, maxw = xs           # the step's random numbers, drawn up front
         alive = alive * (t < self.length)       # steps that pad the last block do nothing
-        kind = cfg.estimator
+        kind, learn = cfg.estimator, _learns_sigma(cfg)
         phi_norm = rbf.norm(g)                  # grad_theta g(s_t) = grad_eta V(s_t) = phi(s_t)
 
-        # Sample action a_t from pi; for MVD also compute a+, a- with a common random number.
+        # Sample action a_t from pi; for MVD also compute a+, a- with a common random number
+        # (and, for a learned sigma, a_M = mu + sigma M, a_N = mu + sigma N).
         a = est.gaussian_action(mu, sigma, eps)
-        actions = a[None]
+        branches = []
         if kind in est.MVD_KINDS:
-            actions = jnp.concatenate([actions, est.mvd_actions(mu, sigma, weib)])
-        # Execute them in env from s_t: observe s_{t+1}, r_{t+1} (and s+-, r+-).
+            branches.append(est.mvd_actions(mu, sigma, weib))
+            if learn:
+                branches.append(est.std_mvd_actions(mu, sigma, maxw))
+        actions = jnp.concatenate([a[None], *branches])
+        # Execute them in env from s_t: observe s_{t+1}, r_{t+1} (and the branches' s', r).
         nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions[:, None])
         g_next = rbf.factors(nxt.obs)
         # The buffered states and, in the last row, s_t (next into the buffer).
@@ -258,14 +292,26 @@ class _Run:
         if kind in est.SF_KINDS:                # Algorithm 1: (Q - V(s)) (a - mu) / sigma^2
             signal = est.score_function(q[0], a, mu, sigma, v if kind == "sf" else 0.0)
         elif kind in est.MVD_KINDS:             # Algorithm 2: c (Q+ - Q-)
-            q_pm = q[1:] + cfg.gamma * keep[1:] * branch_step * k_next[1:]
-            signal = est.measure_valued(q_pm[0], q_pm[1], sigma)
+            q_branch = q[1:] + cfg.gamma * keep[1:] * branch_step * k_next[1:]
+            signal = est.measure_valued(q_branch[0], q_branch[1], sigma)
         else:                                   # pathwise: dQ/da at a_t
             value = lambda gn: (w.values(rbf, CRITIC, gn[None])[0]  # noqa: E731
                                 + branch_step * rbf.kernel(g, gn))
             signal = jax.grad(self.q_hat(cfg, rbf, value, state, t))(a)
+        if learn:                               # the same Q-hat's estimate of dQ/dsigma
+            if kind in est.SF_KINDS:            # (Q - V(s)) ((a - mu)^2 - sigma^2) / sigma^3
+                signal_sigma = est.score_function_std(q[0], a, mu, sigma,
+                                                      v if kind == "sf" else 0.0)
+            elif kind in est.MVD_KINDS:         # (Q_M - Q_N) / sigma
+                signal_sigma = est.measure_valued_std(q_branch[2], q_branch[3], sigma)
+            else:                               # dQ/da (a - mu) / sigma
+                signal_sigma = est.pathwise_std(signal, a, mu, sigma)
         signal = signal * self.actor_scale(cfg, sigma)
         c_theta = _step_size(cfg.actor_lr, alive * signal, phi_norm, cfg.max_grad_norm)
+        if learn:  # log sigma <- max(log sigma + lr sigma dQ/dsigma, log sigma_final), as sigma e^c
+            c_log_sigma = _step_size(cfg.sigma_lr, alive * sigma * signal_sigma, 1.0,
+                                     cfg.max_grad_norm)
+            sigma = jnp.maximum(sigma * jnp.exp(c_log_sigma), cfg.sigma_final)
 
         # theta . phi(s_{t+1}) and V(s_{t+1}) under the updated weights, for the next step.
         mu = w.values(rbf, ACTOR, g_next[:1], k_buf[:, :1])[0] + c_theta * k_next[0]
@@ -274,18 +320,26 @@ class _Run:
         nxt = jax.tree.map(lambda x: x[0], nxt)
         ret = ret + alive * nxt.reward
         alive = alive * (1.0 - nxt.done)        # a terminated episode stops learning
-        return (w, nxt, g_next[0], mu, v, alive, ret), None
+        return (w, nxt, g_next[0], mu, v, sigma, alive, ret), None
 
     def episode(self, cfg, rbf, sigma, theta, eta, state, key):
-        """for t in episode length: the steps, in blocks of BLOCK whose updates are buffered."""
+        """for t in episode length: the steps, in blocks of BLOCK whose updates are buffered.
+
+        Step t's key is fold_in(key, t), split into the action's and the mean MVD's keys; a
+        learned sigma's MVD draws (M, N) from fold_in(step key, 2), the next stream after them.
+        Returns theta, eta, sigma (changed only when learned) and the episode's return."""
         blocks = -(-self.length // BLOCK)
         t = jnp.arange(blocks * BLOCK)
-        k_act, k_mvd = jnp.moveaxis(jax.vmap(lambda i: jax.random.split(
-            jax.random.fold_in(key, i)))(t), 1, 0)
+        k_step = jax.vmap(lambda i: jax.random.fold_in(key, i))(t)
+        k_act, k_mvd = jnp.moveaxis(jax.vmap(jax.random.split)(k_step), 1, 0)
+        coupled = cfg.estimator != "mvd-uncoupled"
         eps = jax.vmap(est.normal_noise)(k_act)
-        w = jax.vmap(lambda k: est.weibull_noise(k, cfg.estimator != "mvd-uncoupled"))(k_mvd)
+        w = jax.vmap(lambda k: est.weibull_noise(k, coupled))(k_mvd)
+        maxw = None                             # (M, N) for a learned sigma's MVD only
+        if _learns_sigma(cfg) and cfg.estimator in est.MVD_KINDS:
+            maxw = jax.vmap(lambda k: est.maxwell_noise(jax.random.fold_in(k, 2), coupled))(k_step)
         xs = jax.tree.map(lambda x: x.reshape((blocks, BLOCK) + x.shape[1:]),
-                          (t, t % BLOCK, eps, w))
+                          (t, t % BLOCK, eps, w, maxw))
 
         def block(carry):
             b, theta, eta, *rest = carry
@@ -303,19 +357,28 @@ class _Run:
 
         zero = jnp.zeros((), jnp.float32)
         g = rbf.factors(state.obs)
-        init = (0, theta, eta, state, g, rbf.dot(theta, g), rbf.dot(eta, g), zero + 1.0, zero)
-        _, theta, eta, *_, ret = jax.lax.while_loop(running, block, init)
-        return theta, eta, ret
+        init = (0, theta, eta, state, g, rbf.dot(theta, g), rbf.dot(eta, g), sigma, zero + 1.0,
+                zero)
+        _, theta, eta, *_, sigma, _, ret = jax.lax.while_loop(running, block, init)
+        return theta, eta, sigma, ret
 
     def probe(self, cfg, rbf, theta, eta, state, sigma, key):
-        """Variance of grad_variance_samples estimates of dJ/dmu at `state`, nothing updated."""
+        """Variance of grad_variance_samples estimates of dJ/dmu at `state`, nothing updated;
+        with a learned sigma also that of as many estimates of dJ/dsigma (keys from
+        fold_in(key, grad_variance_samples), the stream after the mean's), else None."""
         g = rbf.factors(state.obs)
         mu, v = rbf.dot(theta, g), rbf.dot(eta, g)
         q = self.q_hat(cfg, rbf, lambda gn: rbf.dot(eta, gn), state, 0)
-        keys = jax.random.split(key, cfg.grad_variance_samples)
+        n = cfg.grad_variance_samples
+        keys = jax.random.split(key, n)
         draws = jax.vmap(lambda k: est.gaussian_mean_grad(
             cfg.estimator, q, mu, sigma, k, baseline=v))(keys)
-        return jnp.var(draws * self.actor_scale(cfg, sigma), ddof=1)
+        mean_var = jnp.var(draws * self.actor_scale(cfg, sigma), ddof=1)
+        if not _learns_sigma(cfg):
+            return mean_var, None
+        draws = jax.vmap(lambda k: est.gaussian_std_grad(
+            cfg.estimator, q, mu, sigma, k, baseline=v))(jax.random.split(jax.random.fold_in(key, n), n))
+        return mean_var, jnp.var(draws, ddof=1)
 
     def evaluate(self, cfg, rbf, theta, key):
         """One episode with the mean action mu(s) (Algorithm 1/2: "Evaluate policy")."""
@@ -329,23 +392,33 @@ class _Run:
         return ret
 
     def epoch(self, cfg, run_key, carry, i):
-        """for i in epochs: initialise s_0; run the episode; evaluate the policy."""
-        theta, eta = carry
+        """for i in epochs: initialise s_0; run the episode; evaluate the policy.
+
+        carry: theta, eta and log sigma (the learned parameter; passed through unused when
+        sigma follows a schedule)."""
+        theta, eta, log_sigma = carry
         rbf = self.rbf(cfg)
-        sigma = _sigma(cfg, i)
+        learn = _learns_sigma(cfg)
+        sigma = jnp.exp(log_sigma) if learn else _sigma(cfg, i)
         k_reset, k_probe, k_steps, k_eval = jax.random.split(jax.random.fold_in(run_key, i), 4)
         state = self.env.reset(k_reset)
-        grad_var = self.probe(cfg, rbf, theta, eta, state, sigma, k_probe)
-        theta, eta, ret = self.episode(cfg, rbf, sigma, theta, eta, state, k_steps)
+        grad_var, sigma_grad_var = self.probe(cfg, rbf, theta, eta, state, sigma, k_probe)
+        theta, eta, sigma_end, ret = self.episode(cfg, rbf, sigma, theta, eta, state, k_steps)
         eval_ret = self.evaluate(cfg, rbf, theta, k_eval)
         finite = jnp.isfinite(ret) & jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(eta))
-        return (theta, eta), (ret, eval_ret, grad_var, finite)
+        out = dict(returns=ret, eval_returns=eval_ret, grad_variance=grad_var, finite=finite,
+                   sigma=jnp.asarray(sigma, jnp.float32))
+        if learn:
+            log_sigma = jnp.log(sigma_end)
+            out.update(finite=finite & jnp.isfinite(log_sigma), sigma_grad_variance=sigma_grad_var)
+        return (theta, eta, log_sigma), out
 
-    def chunk(self, cfg, run_keys, theta, eta, epoch_ids):
-        """Epochs `epoch_ids` for every run (the leading axis of run_keys, theta and eta)."""
-        def one(run_key, th, et):
-            return jax.lax.scan(lambda c, i: self.epoch(cfg, run_key, c, i), (th, et), epoch_ids)
-        return jax.vmap(one)(run_keys, theta, eta)
+    def chunk(self, cfg, run_keys, theta, eta, log_sigma, epoch_ids):
+        """Epochs `epoch_ids` for every run (the leading axis of run_keys, theta, eta, log_sigma)."""
+        def one(run_key, th, et, ls):
+            return jax.lax.scan(lambda c, i: self.epoch(cfg, run_key, c, i), (th, et, ls),
+                                epoch_ids)
+        return jax.vmap(one)(run_keys, theta, eta, log_sigma)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -358,6 +431,13 @@ def run_keys(key, num_seeds: int, num_repeats: int):
     keys = jax.vmap(lambda k: jax.vmap(lambda r: jax.random.fold_in(k, r))(
         jnp.arange(num_repeats)))(per_seed)
     return keys.reshape(num_seeds * num_repeats)
+
+
+def _chunks(cfg: Config, chunk: int) -> list:
+    """[(first epoch, number of epochs, Config)] of the jitted chunks: each phase of
+    `cfg.phases()` (one, or two around a switch) cut into chunks of at most `chunk` epochs."""
+    return [(start + i, min(chunk, size - i), phase)
+            for start, size, phase in cfg.phases() for i in range(0, size, chunk)]
 
 
 def _runs_mesh(devices, n):
@@ -400,45 +480,50 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     keys = jax.device_put(keys, runs)
     theta = jax.device_put(jnp.zeros((n_pad,) + rbf.shape, jnp.float32), runs)  # start at zero
     eta = jax.device_put(jnp.zeros((n_pad,) + rbf.shape, jnp.float32), runs)
+    log_sigma = jax.device_put(jnp.full((n_pad,), math.log(cfg.sigma_init), jnp.float32), runs)
 
     # Runs are independent: each device runs its own share, with no communication.
     fn = jax.jit(jax.shard_map(runner.chunk, mesh=mesh, in_specs=(P(), P("runs"), P("runs"),
-                                                                   P("runs"), P()),
+                                                                   P("runs"), P("runs"), P()),
                                out_specs=P("runs"), check_vma=False),
-                 in_shardings=(everywhere, runs, runs, runs, everywhere), out_shardings=runs)
+                 in_shardings=(everywhere, runs, runs, runs, runs, everywhere),
+                 out_shardings=runs)
     compiled, compile_s = {}, 0.0
     outs, done, wall, cpu = [], 0, 0.0, 0.0
-    while done < cfg.epochs:
-        size = min(chunk, cfg.epochs - done)
-        ids = jnp.arange(done, done + size)
-        if size not in compiled:
+    for start, size, phase in _chunks(cfg, chunk):  # a switch's phases: their own compilation
+        ids = jnp.arange(start, start + size)
+        if (phase.estimator, size) not in compiled:
             t0 = time.perf_counter()
-            compiled[size] = fn.lower(cfg, keys, theta, eta, ids).compile()
+            compiled[phase.estimator, size] = fn.lower(phase, keys, theta, eta, log_sigma,
+                                                       ids).compile()
             compile_s += time.perf_counter() - t0
         t0, c0 = time.perf_counter(), time.process_time()
-        (theta, eta), out = compiled[size](cfg, keys, theta, eta, ids)
+        (theta, eta, log_sigma), out = compiled[phase.estimator, size](phase, keys, theta, eta,
+                                                                       log_sigma, ids)
         out = jax.tree.map(np.asarray, jax.block_until_ready(out))
         wall += time.perf_counter() - t0
         cpu += time.process_time() - c0
         outs.append(out)
-        done += size
+        done = start + size
         if callback is not None:
-            latest = out[0][:n, -1]
+            latest = out["returns"][:n, -1]
             finite = latest[np.isfinite(latest)]
             callback(dict(epochs_done=done, epochs=cfg.epochs, elapsed=wall + compile_s,
                           compile_seconds=compile_s, run_seconds=wall,
                           mean_return=float(finite.mean()) if finite.size else math.nan))
 
-    ret, eval_ret, grad_var, finite = (np.concatenate(x, axis=1)[:n] for x in zip(*outs))
+    out = {name: np.concatenate([o[name] for o in outs], axis=1)[:n] for name in outs[0]}
     theta, eta = theta[:n], eta[:n]
     s, r = cfg.num_seeds, cfg.num_repeats
-    bad = ~finite
+    per_epoch = {name: x.reshape(s, r, -1) for name, x in out.items()}
+    bad = ~out["finite"]
     diverged = np.where(bad.any(axis=1), bad.argmax(axis=1), -1).reshape(s, r)
     base = getattr(env, "unwrapped", env)
     return Result(
         config=cfg,
-        returns=ret.reshape(s, r, -1), eval_returns=eval_ret.reshape(s, r, -1),
-        grad_variance=grad_var.reshape(s, r, -1),
+        returns=per_epoch["returns"], eval_returns=per_epoch["eval_returns"],
+        grad_variance=per_epoch["grad_variance"], sigma=per_epoch["sigma"],
+        sigma_grad_variance=per_epoch.get("sigma_grad_variance"),
         actor_weights=np.asarray(rbf.unpad(theta)).reshape(s, r, -1),
         critic_weights=np.asarray(rbf.unpad(eta)).reshape(s, r, -1),
         diverged_epoch=diverged,

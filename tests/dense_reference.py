@@ -5,6 +5,10 @@ Nothing here is shared with the trainer's arithmetic: features are the direct Ap
 goes through optax (`clip_by_global_norm` + `sgd`), every value is a full dot product, and the
 estimators are written out. Only the random numbers are drawn the same way as the trainer's (the
 documented key derivation), so that the two can be compared run for run.
+
+A learned sigma (sigma_schedule="learn") is a log-sigma parameter stepped through optax like the
+weights, with the std estimators written out, then floored at log(sigma_final); a switch of
+estimator is two scans over the epochs, one per estimator.
 """
 from __future__ import annotations
 
@@ -20,7 +24,8 @@ from jaxmvd.trainer import run_keys
 
 
 def train_dense(cfg, key, env):
-    """returns (returns, eval_returns, theta, eta): arrays over the flattened runs."""
+    """returns (returns, eval_returns, theta, eta, sigma): arrays over the flattened runs; sigma
+    is the policy's std at the start of each epoch."""
     base = env.unwrapped if hasattr(env, "unwrapped") else env
     low, high = np.asarray(base.observation_low), np.asarray(base.observation_high)
     T = cfg.episode_length or base.max_episode_steps
@@ -43,13 +48,16 @@ def train_dense(cfg, key, env):
         k = 1.0 - done
         return k if cfg.bootstrap_on_truncation else k * (t < T - 1)
 
-    def epoch(carry, i):
-        theta, eta, run_key = carry
-        sigma = sigma_at(i)
+    learn = cfg.sigma_schedule == "learn"
+
+    def epoch(kind, carry, i):
+        theta, eta, log_sigma, run_key = carry
+        sigma0 = jnp.exp(log_sigma) if learn else sigma_at(i)
         k_reset, _, k_steps, k_eval = jax.random.split(jax.random.fold_in(run_key, i), 4)
 
         def step(c, t):
-            theta, eta, state, alive, ret = c
+            theta, eta, log_sigma, state, alive, ret = c
+            sigma = jnp.exp(log_sigma) if learn else sigma0
             k_act, k_mvd = jax.random.split(jax.random.fold_in(k_steps, t))
             phi = rbf.dense(state.obs)
             mu, v = theta @ phi, eta @ phi
@@ -64,12 +72,12 @@ def train_dense(cfg, key, env):
                 s = env.step(state, jnp.reshape(x, (1,)))
                 return s.reward + cfg.gamma * keep(s.done, t) * (critic @ rbf.dense(s.obs))
 
-            if cfg.estimator == "sf":
+            if kind == "sf":
                 signal = delta * (a - mu) / sigma**2
-            elif cfg.estimator == "sf-nobaseline":
+            elif kind == "sf-nobaseline":
                 signal = q * (a - mu) / sigma**2
-            elif cfg.estimator in ("mvd", "mvd-uncoupled"):
-                coupled = cfg.estimator == "mvd"
+            elif kind in ("mvd", "mvd-uncoupled"):
+                coupled = kind == "mvd"
                 w = jax.random.weibull_min(k_mvd, scale=math.sqrt(2.0), concentration=2.0,
                                            shape=(1,) if coupled else (2,))
                 w = jnp.broadcast_to(w, (2,))
@@ -79,12 +87,25 @@ def train_dense(cfg, key, env):
             else:
                 signal = jax.grad(q_of)(a)
             theta_new = ascend(theta, alive * signal * phi, cfg.actor_lr)
-            return (theta_new, eta_new, nxt, alive * (1.0 - nxt.done),
+
+            if learn:  # d/dsigma E[Q(a)], the same Q-hat; the step is on log sigma
+                if kind in ("sf", "sf-nobaseline"):
+                    s_signal = (delta if kind == "sf" else q) * ((a - mu) ** 2 - sigma**2) / sigma**3
+                elif kind in ("mvd", "mvd-uncoupled"):
+                    k_m, k_n = jax.random.split(jax.random.fold_in(jax.random.fold_in(k_steps, t), 2))
+                    m = jax.random.double_sided_maxwell(k_m, 0.0, 1.0, ())
+                    n = m * jax.random.uniform(k_n, ()) if kind == "mvd" else jax.random.normal(k_n, ())
+                    s_signal = (q_of(mu + sigma * m) - q_of(mu + sigma * n)) / sigma
+                else:
+                    s_signal = jax.grad(q_of)(a) * (a - mu) / sigma
+                log_sigma = ascend(log_sigma, alive * sigma * s_signal, cfg.sigma_lr)
+                log_sigma = jnp.maximum(log_sigma, jnp.log(cfg.sigma_final))
+            return (theta_new, eta_new, log_sigma, nxt, alive * (1.0 - nxt.done),
                     ret + alive * nxt.reward), None
 
         zero = jnp.zeros((), jnp.float32)
-        (theta, eta, _, _, ret), _ = jax.lax.scan(
-            step, (theta, eta, env.reset(k_reset), zero + 1.0, zero), jnp.arange(T))
+        (theta, eta, log_sigma, _, _, ret), _ = jax.lax.scan(
+            step, (theta, eta, log_sigma, env.reset(k_reset), zero + 1.0, zero), jnp.arange(T))
 
         def eval_step(c, _):
             state, alive, total = c
@@ -93,13 +114,21 @@ def train_dense(cfg, key, env):
 
         (_, _, eval_ret), _ = jax.lax.scan(eval_step, (env.reset(k_eval), zero + 1.0, zero),
                                            None, length=T)
-        return (theta, eta, run_key), (ret, eval_ret)
+        return (theta, eta, log_sigma, run_key), (ret, eval_ret, sigma0)
+
+    switch = cfg.switch_epoch if cfg.switch_estimator is not None else cfg.epochs
+    phases = [(cfg.estimator, jnp.arange(switch))]
+    if cfg.switch_estimator is not None:
+        phases.append((cfg.switch_estimator, jnp.arange(switch, cfg.epochs)))
 
     def one(run_key):
         zeros = jnp.zeros((F,), jnp.float32)
-        (theta, eta, _), (ret, eval_ret) = jax.lax.scan(epoch, (zeros, zeros, run_key),
-                                                        jnp.arange(cfg.epochs))
-        return ret, eval_ret, theta, eta
+        carry, outs = (zeros, zeros, jnp.log(jnp.float32(cfg.sigma_init)), run_key), []
+        for kind, epochs in phases:
+            carry, out = jax.lax.scan(lambda c, i, kind=kind: epoch(kind, c, i), carry, epochs)
+            outs.append(out)
+        ret, eval_ret, sigma = (jnp.concatenate(x) for x in zip(*outs))
+        return ret, eval_ret, carry[0], carry[1], sigma
 
     keys = run_keys(key, cfg.num_seeds, cfg.num_repeats)
     return [np.asarray(x) for x in jax.jit(jax.vmap(one))(keys)]

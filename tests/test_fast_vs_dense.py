@@ -23,8 +23,9 @@ SMALL = dict(num_seeds=2, num_repeats=1, epochs=3, rbf_per_dim=7, rbf_width=0.25
 def _compare(cfg, env=None, rtol=2e-4):
     env = env or envs.make(cfg.env)
     fast = train(cfg, jax.random.key(3), env=env)
-    ret, eval_ret, theta, eta = train_dense(cfg, jax.random.key(3), env)
+    ret, eval_ret, theta, eta, sigma = train_dense(cfg, jax.random.key(3), env)
     n = cfg.num_runs
+    np.testing.assert_allclose(fast.sigma.reshape(n, -1), sigma, rtol=1e-4)
     np.testing.assert_allclose(fast.returns.reshape(n, -1), ret, rtol=rtol, atol=1e-3)
     np.testing.assert_allclose(fast.eval_returns.reshape(n, -1), eval_ret, rtol=rtol, atol=1e-3)
     for got, want in ((fast.actor_weights.reshape(n, -1), theta),
@@ -47,6 +48,28 @@ def test_paper_mathematics_defaults_match_dense_reference(estimator):
     # Algorithm 2's order, with c, bootstrapping at the time limit, variance schedule
     cfg = Config(env="pendulum", estimator=estimator, episode_length=45, actor_lr=1e-3,
                  sigma_schedule="variance", **SMALL)
+    _compare(cfg)
+
+
+@pytest.mark.parametrize("estimator,sigma_lr,floor", [
+    ("sf", 2e-3, 0.3), ("mvd", 1.0, 0.49), ("pathwise", 1.0, 0.3)])
+def test_learned_sigma_matches_dense_reference(estimator, sigma_lr, floor):
+    # Config()'s order of updates (actor before critic, with c); sigma_lr large enough that every
+    # run's sigma moves by a percent or more, and for mvd a floor that binds (both checked)
+    cfg = Config(env="pendulum", estimator=estimator, episode_length=40, actor_lr=1e-3,
+                 sigma_schedule="learn", sigma_lr=sigma_lr, sigma_final=floor, **SMALL)
+    fast = _compare(cfg)
+    moved = np.abs(np.log(fast.sigma / cfg.sigma_init)).max(axis=-1)
+    assert moved.min() > 0.01, fast.sigma
+    if estimator == "mvd":
+        assert np.isclose(fast.sigma, floor, rtol=1e-6).any(), fast.sigma
+
+
+def test_switch_matches_dense_reference():
+    # the paper preset (critic first, the mean's c left out, the std's 1/sigma kept); sf for
+    # epoch 0, mvd for epochs 1-2, with a learned sigma carried across the switch
+    cfg = Config.paper("pendulum", "sf", episode_length=40, actor_lr=1e-3, switch_estimator="mvd",
+                       switch_epoch=1, sigma_schedule="learn", sigma_lr=2e-3, **SMALL)
     _compare(cfg)
 
 
