@@ -42,8 +42,13 @@ FIELD_HELP = {
     "critic_lr": "critic SGD step size",
     "max_grad_norm": "clip each update to this global norm; none = no clipping",
     "sigma_init": "policy std at the first epoch",
-    "sigma_final": "policy std at the last epoch",
-    "sigma_schedule": "anneal sigma ('std') or sigma^2 ('variance') linearly",
+    "sigma_final": "policy std at the last epoch; with --sigma-schedule learn, its floor",
+    "sigma_schedule": "anneal sigma ('std') or sigma^2 ('variance') linearly, or learn it "
+                      "('learn': the estimator's gradient for the std, step --sigma-lr on log sigma)",
+    "sigma_lr": "SGD step size of log sigma (--sigma-schedule learn only)",
+    "switch_estimator": "estimator used from --switch-epoch on (none = no switch; one of "
+                        f"{', '.join(ESTIMATORS)})",
+    "switch_epoch": "first epoch of --switch-estimator, in 1..epochs-1 (none = no switch)",
     "rbf_per_dim": "RBF centres per observation dimension",
     "rbf_width": "RBF kernel width sigma_r",
     "mvd_constant": "scale the MVD update by c = 1/(sqrt(2 pi) sigma), as the paper writes",
@@ -101,6 +106,14 @@ def _optional(parse):
     return parse_or_none
 
 
+def parse_estimator(text: str) -> str:
+    try:
+        check_kind(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"{err} or none") from None
+    return text
+
+
 def parse_estimators(text: str) -> tuple:
     kinds = tuple(k.strip() for k in text.split(","))
     for k in kinds:
@@ -140,6 +153,8 @@ def add_config_flags(parser: argparse.ArgumentParser, exclude=()) -> None:
         kw = dict(dest=f.name, default=None, help=help_text)
         if f.name == "estimator":
             kw.update(type=parse_estimators, metavar="KIND[,KIND...]")
+        elif f.name == "switch_estimator":
+            kw.update(type=_optional(parse_estimator), metavar="KIND|none")
         elif f.name == "env":
             kw.update(choices=envs.NAMES, metavar="NAME")
             kw["help"] += f"; one of {', '.join(envs.NAMES)}"
@@ -311,7 +326,7 @@ class Progress:
 
 
 def cell_label(cfg: Config) -> str:
-    return f"{cfg.env} {cfg.estimator}"
+    return f"{cfg.env} {cfg.cell_name}"
 
 
 def train_cells(cfgs, seed: int, chunk_epochs=None, stream=None, prefix=lambda i: ""):

@@ -6,15 +6,19 @@ with one environment's results (one `Result` per estimator):
 
 - config.json: {"estimators": [...], "configs": {estimator: Config.to_dict()}, "seed",
   "env_info", "versions" (jax, jaxlib, jaxmvd, ...), "device", "machine", "command"}.
-- results.npz: per estimator returns, eval_returns, grad_variance (num_seeds, num_repeats,
-  epochs), diverged_epoch (num_seeds, num_repeats; -1 = never), actor_weights and
-  critic_weights (num_seeds, num_repeats, F), and `estimators` (their names). With one
-  estimator the arrays have these plain names; with several, each name is prefixed by the
-  estimator, "sf/returns", "mvd/returns", ... `load_results(folder)` reads either layout.
+  An "estimator" here is `Config.cell_name`: the estimator, or "sf>mvd@250" for a switch.
+- results.npz: per estimator returns, eval_returns, grad_variance, sigma (num_seeds,
+  num_repeats, epochs; sigma is the policy's std at the start of each epoch), diverged_epoch
+  (num_seeds, num_repeats; -1 = never), actor_weights and critic_weights (num_seeds,
+  num_repeats, F), sigma_grad_variance (as grad_variance; only where sigma is learned), and
+  `estimators` (their names). With one estimator the arrays have these plain names; with
+  several, each name is prefixed by the estimator, "sf/returns", "mvd/returns", ...
+  `load_results(folder)` reads either layout.
 - summary.json: `Result.summary()` (reward_mean, reward_ci95, cpu_seconds_per_epoch,
   wall_seconds, compile_seconds, diverged_runs, ...), NaN written as null; with several
   estimators, {estimator: summary}.
-- returns.png, grad_variance.png: `jaxmvd.plots`.
+- returns.png, grad_variance.png: `jaxmvd.plots`; where sigma is learned, returns.png has the
+  learned sigma per epoch in a second panel beside the returns, and sigma_grad_variance.png.
 """
 from __future__ import annotations
 
@@ -35,6 +39,8 @@ from jaxmvd import plots
 
 ARRAYS = ("returns", "eval_returns", "grad_variance", "diverged_epoch", "actor_weights",
           "critic_weights")
+# Written where the Result has them: sigma (every train() Result), sigma_grad_variance (learned).
+OPTIONAL_ARRAYS = ("sigma", "sigma_grad_variance")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -122,34 +128,41 @@ def write_run(folder, results: Sequence, *, seed: int, command=None) -> None:
     """Write config.json, results.npz, summary.json and the two figures into `folder`."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    kinds = [r.config.estimator for r in results]
+    kinds = [r.config.cell_name for r in results]
+    if len(set(kinds)) != len(kinds):
+        raise ValueError(f"estimators {kinds} name a cell twice; one Result per cell")
     single = len(results) == 1
 
     write_json(folder / "config.json", dict(
-        estimators=kinds, configs={r.config.estimator: r.config.to_dict() for r in results},
+        estimators=kinds, configs={r.config.cell_name: r.config.to_dict() for r in results},
         seed=seed, env_info=results[0].env_info, versions=versions(), device=device_info(),
         machine=machine_info(), command=list(sys.argv) if command is None else list(command)))
 
     arrays = {"estimators": np.array(kinds)}
     for r in results:
-        prefix = "" if single else f"{r.config.estimator}/"
+        prefix = "" if single else f"{r.config.cell_name}/"
         arrays.update({prefix + name: np.asarray(getattr(r, name)) for name in ARRAYS})
+        arrays.update({prefix + name: np.asarray(getattr(r, name)) for name in OPTIONAL_ARRAYS
+                       if getattr(r, name, None) is not None})
     np.savez(folder / "results.npz", **arrays)
 
-    summaries = {r.config.estimator: r.summary() for r in results}
+    summaries = {r.config.cell_name: r.summary() for r in results}
     write_json(folder / "summary.json", summaries[kinds[0]] if single else summaries)
 
     plots.plot_returns(results, folder / "returns.png")
     plots.plot_grad_variance(results, folder / "grad_variance.png")
+    if any(plots.learns_sigma(r) for r in results):
+        plots.plot_sigma_grad_variance(results, folder / "sigma_grad_variance.png")
 
 
 def load_results(folder) -> dict:
     """{estimator: {array name: array}} from a folder's results.npz, in either layout."""
     with np.load(Path(folder) / "results.npz") as data:
         kinds = [str(k) for k in data["estimators"]]
-        if len(kinds) == 1:
-            return {kinds[0]: {name: data[name] for name in ARRAYS}}
-        return {k: {name: data[f"{k}/{name}"] for name in ARRAYS} for k in kinds}
+        names = ARRAYS + OPTIONAL_ARRAYS
+        prefix = (lambda k: "") if len(kinds) == 1 else (lambda k: f"{k}/")
+        return {k: {name: data[prefix(k) + name] for name in names
+                    if prefix(k) + name in data.files} for k in kinds}
 
 
 __all__ = ["atomic_folder", "write_run", "load_results", "write_json", "jsonable",
