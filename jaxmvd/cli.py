@@ -44,7 +44,8 @@ FIELD_HELP = {
     "sigma_init": "policy std at the first epoch",
     "sigma_final": "policy std at the last epoch; with --sigma-schedule learn, its floor",
     "sigma_schedule": "anneal sigma ('std') or sigma^2 ('variance') linearly, or learn it "
-                      "('learn': the estimator's gradient for the std, step --sigma-lr on log sigma)",
+                      "('learn': the estimator's gradient for the std, step --sigma-lr on "
+                      "log sigma)",
     "sigma_lr": "SGD step size of log sigma (--sigma-schedule learn only)",
     "switch_estimator": "estimator used from --switch-epoch on (none = no switch; one of "
                         f"{', '.join(ESTIMATORS)})",

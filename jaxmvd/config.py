@@ -34,11 +34,19 @@ class Config:
       "learn": sigma is a learned, state-independent parameter of each run, stored as log sigma,
       starting at sigma_init and kept >= sigma_final (the floor); every step ascends
       log sigma <- log sigma + sigma_lr * sigma * [the run's estimate of dQ/dsigma] (clipped by
-      max_grad_norm like the other updates), from the same Q-hat as the mean's update.
-    sigma_lr: the step size of log sigma (used only by sigma_schedule "learn").
+      max_grad_norm like the other updates), from the same Q-hat as the mean's update (for
+      MVD, two more branch actions mu + sigma M and mu + sigma N in the same env step). Update
+      order: a step's three updates (critic, mean, sigma) are all computed from the values
+      before the step (a_t, mu(s_t), sigma, the critic before its TD step), except that with
+      critic_first the branches' V(s') use the critic already updated by this step's TD error,
+      for sigma's branches as for the mean's; the new sigma acts from the next step on.
+    sigma_lr: the step size of log sigma (used only by sigma_schedule "learn"; the default 1e-4
+      is what the study's pilot chose in most cells, see docs/study/STUDY.md).
     rbf_per_dim, rbf_width: RBF centres per observation dimension and kernel width sigma_r.
     mvd_constant: multiply the MVD update by c = 1/(sqrt(2 pi) sigma), as the paper writes
       (True), or leave it out as the authors' code does (False: an actor step larger by 1/c).
+      c is the mean's constant only: a learned sigma's MVD step always keeps the 1/sigma of its
+      own (Maxwell, normal) decomposition, so its gradient is unbiased either way.
     bootstrap_on_truncation: use V(s') when the time limit ends an episode (True), or take it as
       0 as the authors' code does (False). A true termination always takes V(s') = 0.
     critic_first: the MVD and pathwise branch values Q(s, a+-) use the critic already updated by
@@ -70,7 +78,7 @@ class Config:
     bootstrap_on_truncation: bool = field(default=True, metadata=STATIC)
     critic_first: bool = field(default=False, metadata=STATIC)
     grad_variance_samples: int = field(default=10, metadata=STATIC)
-    sigma_lr: float = 1e-3
+    sigma_lr: float = 1e-4
     switch_estimator: Optional[str] = field(default=None, metadata=STATIC)
     switch_epoch: Optional[int] = field(default=None, metadata=STATIC)
 

@@ -240,5 +240,6 @@ def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, tit
 
 
 __all__ = ["plot_returns", "plot_grad_variance", "plot_sigma_grad_variance", "draw_returns",
-           "draw_sigma", "draw_log_variance", "learns_sigma", "result_label", "rolling_mean", "mean_ci_per_epoch",
+           "draw_sigma", "draw_log_variance", "learns_sigma", "result_label", "rolling_mean",
+           "mean_ci_per_epoch",
            "estimator_label", "env_label", "runs_text", "plural"]

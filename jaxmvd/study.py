@@ -123,6 +123,14 @@ def cpu_per_run(result) -> float:
 # ----------------------------------------------------------------------------------------------
 # Figures
 # ----------------------------------------------------------------------------------------------
+def _lines_legend(ax):
+    """A legend of the lines only (the bands are the same colours, lighter)."""
+    lines = [h for h in ax.get_lines() if not h.get_label().startswith("_")]
+    ax.legend(lines, [h.get_label().replace(": geometric mean ± 95% CI", "")
+                      .replace(": mean ± 95% CI", "") for h in lines],
+              fontsize="x-small", loc="best")
+
+
 def plot_learned(env, fixed, learned, path):
     """2 x 2: returns, sigma per epoch, variance of dJ/dmu and of dJ/dsigma; schedule solid,
     learned dashed, one colour per estimator."""
@@ -138,11 +146,8 @@ def plot_learned(env, fixed, learned, path):
     plots.draw_log_variance([learned[k] for k in LEARN_ESTIMATORS], axes[1, 1],
                             "sigma_grad_variance", title=f"{title}: variance of the dJ/dσ "
                                                          "estimator (learned σ)")
-    for ax in axes.ravel():   # lines only (the bands are the same colours, lighter)
-        lines = [h for h in ax.get_lines() if not h.get_label().startswith("_")]
-        ax.legend(lines, [h.get_label().replace(": geometric mean ± 95% CI", "")
-                          .replace(": mean ± 95% CI", "") for h in lines],
-                  fontsize="x-small", loc="best")
+    for ax in axes.ravel():
+        _lines_legend(ax)
     fig.suptitle(f"Learned σ (dashed) against the paper's schedule (solid); "
                  f"{plots.runs_text(both[0].config)} per cell", fontsize="medium")
     plots._save(fig, path)
@@ -153,7 +158,7 @@ def plot_switch_returns(env, cells, path):
     fig, ax = plots.plt.subplots(figsize=plots.FIGSIZE)
     plots.draw_returns(cells, ax, title=f"{plots.env_label(cells[0].config.env)}: SF → MVD "
                                         f"switches\n{plots.runs_text(cells[0].config)}")
-    ax.legend(fontsize="x-small", loc="best")
+    _lines_legend(ax)
     plots._save(fig, path)
 
 
@@ -168,9 +173,10 @@ def plot_reward_vs_cpu(switch_cells: dict, path):
             ax.errorbar(cpu_per_run(r), s["reward_mean"], yerr=s["reward_ci95"], fmt="o",
                         capsize=4, color=plots._color(r.config.cell_name, i),
                         label=plots.result_label(r))
-        xs = [cpu_per_run(r) for r in cells]
-        ys = [r.summary()["reward_mean"] for r in cells]
-        ax.plot(xs, ys, color="gray", linewidth=0.6, alpha=0.6, zorder=0)
+        # joined in the order of the MVD share of the epochs: SF, @400, @250, @100, MVD
+        order = [cells[0], *cells[-2:0:-1], cells[-1]]
+        ax.plot([cpu_per_run(r) for r in order], [r.summary()["reward_mean"] for r in order],
+                color="gray", linewidth=0.6, alpha=0.6, zorder=0)
         ax.set_title(f"{plots.env_label(cells[0].config.env)}: final reward against CPU time",
                      fontsize="medium")
         ax.set_xlabel("CPU seconds per run (training, compilation excluded)")
@@ -457,8 +463,10 @@ def main(argv=None) -> int:
                 shutil.rmtree(tmp_out)
             with atomic_folder(tmp_out) as tmp:
                 for env in ENVS:
-                    plot_learned(env, fixed[env], learned[env], tmp / f"fig_learned_sigma_{env}.png")
-                    plot_switch_returns(env, switch_cells[env], tmp / f"fig_switch_returns_{env}.png")
+                    plot_learned(env, fixed[env], learned[env],
+                                 tmp / f"fig_learned_sigma_{env}.png")
+                    plot_switch_returns(env, switch_cells[env],
+                                        tmp / f"fig_switch_returns_{env}.png")
                 plot_reward_vs_cpu(switch_cells, tmp / "fig_switch_reward_vs_cpu.png")
                 keyed = {}
                 for env in ENVS:

@@ -376,8 +376,9 @@ class _Run:
         mean_var = jnp.var(draws * self.actor_scale(cfg, sigma), ddof=1)
         if not _learns_sigma(cfg):
             return mean_var, None
+        keys = jax.random.split(jax.random.fold_in(key, n), n)
         draws = jax.vmap(lambda k: est.gaussian_std_grad(
-            cfg.estimator, q, mu, sigma, k, baseline=v))(jax.random.split(jax.random.fold_in(key, n), n))
+            cfg.estimator, q, mu, sigma, k, baseline=v))(keys)
         return mean_var, jnp.var(draws, ddof=1)
 
     def evaluate(self, cfg, rbf, theta, key):
@@ -414,7 +415,8 @@ class _Run:
         return (theta, eta, log_sigma), out
 
     def chunk(self, cfg, run_keys, theta, eta, log_sigma, epoch_ids):
-        """Epochs `epoch_ids` for every run (the leading axis of run_keys, theta, eta, log_sigma)."""
+        """Epochs `epoch_ids` for every run (the leading axis of run_keys, theta, eta and
+        log_sigma)."""
         def one(run_key, th, et, ls):
             return jax.lax.scan(lambda c, i: self.epoch(cfg, run_key, c, i), (th, et, ls),
                                 epoch_ids)

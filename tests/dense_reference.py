@@ -90,7 +90,8 @@ def train_dense(cfg, key, env):
 
             if learn:  # d/dsigma E[Q(a)], the same Q-hat; the step is on log sigma
                 if kind in ("sf", "sf-nobaseline"):
-                    s_signal = (delta if kind == "sf" else q) * ((a - mu) ** 2 - sigma**2) / sigma**3
+                    b_q = delta if kind == "sf" else q   # Q - V(s), or Q
+                    s_signal = b_q * ((a - mu) ** 2 - sigma**2) / sigma**3
                 elif kind in ("mvd", "mvd-uncoupled"):
                     k_m, k_n = jax.random.split(jax.random.fold_in(jax.random.fold_in(k_steps, t), 2))
                     m = jax.random.double_sided_maxwell(k_m, 0.0, 1.0, ())
