@@ -33,8 +33,8 @@ from typing import Any, Callable, Optional
 import numpy as np
 
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
-from jaxmvd.trainer import (Result, _check_call, _execute, _make_result, _Run, _root_key,
-                            _warn_if_one_core, check, run_keys)
+from jaxmvd.trainer import (Result, _check_call, _execute, _make_result, _Run, _warn_if_one_core,
+                            check, run_keys)
 
 # The Config fields a sweep vmaps (pytree leaves) and those that change the program.
 LEAF_FIELDS = tuple(f.name for f in dataclasses.fields(Config) if not f.metadata.get("static"))
@@ -104,7 +104,7 @@ class SweepResult:
         shapes = self.shapes[index]
         arrays = {name: np.asarray(self.arrays[name][index][tuple(slice(0, k) for k in
                                                                    shapes[name])])
-                  for name in self.arrays}
+                  for name in self.arrays if name in shapes}
         return Result(config=self.configs[index], timings=dict(self.point_timings[index]),
                       env_info=dict(self.env_info[index]), **arrays)
 
@@ -341,7 +341,13 @@ def _assemble(cfg, axes, grid, results: dict, timings: dict) -> SweepResult:
     configs, point_timings, env_info, shapes = (np.empty(grid, object) for _ in range(4))
     arrays = {}
     for name in RESULT_ARRAYS:
-        parts = {i: np.asarray(getattr(r, name)) for i, r in results.items()}
+        parts = {i: getattr(r, name) for i, r in results.items()}
+        if all(p is None for p in parts.values()):  # e.g. sigma_grad_variance, sigma not learned
+            continue
+        # a point without it (sigma not learned, where another point learns it): NaN there
+        parts = {i: np.asarray(p) if p is not None else np.full(results[i].grad_variance.shape,
+                                                                 np.nan, np.float32)
+                 for i, p in parts.items()}
         ndim = next(iter(parts.values())).ndim
         big = tuple(max(p.shape[d] for p in parts.values()) for d in range(ndim))
         dtype = np.result_type(*[p.dtype for p in parts.values()])
@@ -354,7 +360,8 @@ def _assemble(cfg, axes, grid, results: dict, timings: dict) -> SweepResult:
         arrays[name] = out
     for i, r in results.items():
         configs[i], point_timings[i], env_info[i] = r.config, r.timings, r.env_info
-        shapes[i] = {name: np.shape(getattr(r, name)) for name in RESULT_ARRAYS}
+        shapes[i] = {name: np.shape(getattr(r, name)) for name in RESULT_ARRAYS
+                     if getattr(r, name) is not None}
     return SweepResult(config=cfg, axes=dict(axes), arrays=arrays, configs=configs,
                        point_timings=point_timings, env_info=env_info, shapes=shapes,
                        timings=timings)
