@@ -12,10 +12,14 @@ from typing import Optional
 
 import jax
 
-from jaxmvd.estimators import ESTIMATORS, check_kind
+from jaxmvd.estimators import ESTIMATORS, SF_KINDS, check_kind
 
 STATIC = {"static": True}
 SIGMA_SCHEDULES = ("std", "variance")
+# Where the MVD (and pathwise) branch actions are stepped from, and where the variance probe
+# looks (see Config's docstring; "current" and "frozen" are the paper's text).
+BRANCH_STATES = ("current", "next")
+PROBES = ("frozen", "mixed")
 # The weights of one run are two float32 tensors of rbf_per_dim ** obs_dim entries.
 MAX_WEIGHT_BYTES = 8 * 2**30
 
@@ -40,7 +44,18 @@ class Config:
       this step's TD error (the authors' code) rather than the one before it (Algorithm 2's
       order). SF's TD error uses the critic before the update either way.
     grad_variance_samples: estimates of dJ/dmu drawn at each epoch's first state for the
-      variance probe (the paper's Figures 2 and 4).
+      variance probe (the paper's Figures 2 and 4); their variance is logged with ddof=1 under
+      either probe (the authors' code uses np.var, ddof=0: a factor 0.9 for 10 samples).
+    mvd_branch_state: where a+ and a- are stepped from, for mvd, mvd-uncoupled and pathwise.
+      "current": from s_t (Algorithm 2). "next": from s_{t+1}, the state the executed action
+      reached (the authors' public code: its branch envs copy the env after `env.step`), still
+      with mu = mu(s_t) and the update still multiplying phi(s_t); the branches bootstrap
+      V(s''+-) unless their own step terminates, as the code's fresh envs never report the time
+      limit. An error for SF, which has no branches.
+    probe: the state of the variance probe. "frozen": every estimate at the epoch's first state
+      s_0 (the paper's description). "mixed": mu and V(s) from s_0, but the env stepped from
+      the previous episode's last state (the authors' public code); the first epoch uses its
+      own s_0. Training is the same under both: the probe updates nothing.
     """
 
     env: str = field(default="pendulum", metadata=STATIC)
@@ -62,6 +77,8 @@ class Config:
     bootstrap_on_truncation: bool = field(default=True, metadata=STATIC)
     critic_first: bool = field(default=False, metadata=STATIC)
     grad_variance_samples: int = field(default=10, metadata=STATIC)
+    mvd_branch_state: str = field(default="current", metadata=STATIC)
+    probe: str = field(default="frozen", metadata=STATIC)
 
     @classmethod
     def paper(cls, env: str = "pendulum", estimator: str = "mvd", **overrides) -> "Config":
@@ -86,6 +103,26 @@ class Config:
                     mvd_constant=False, bootstrap_on_truncation=False, critic_first=True)
         base.update(overrides)
         return cls(**base)
+
+    @classmethod
+    def authors_code(cls, env: str = "pendulum", estimator: str = "mvd",
+                     **overrides) -> "Config":
+        """The authors' public code as it runs, slips included: `Config.paper` plus
+
+        - mvd_constant False: the code leaves out c = 1/(sqrt(2 pi) sigma) (so does
+          `Config.paper` unless it applies c; this preset never does, override to add it).
+        - mvd_branch_state "next" (mvd, mvd-uncoupled, pathwise; SF has no branches and keeps
+          "current"): the code's branch envs copy the env after `env.step`, so a+ and a- are
+          stepped from s_{t+1} while mu and the update's phi are those of s_t.
+        - probe "mixed": the code's variance probe takes mu and V(s) from a fresh reset state
+          but steps the training env, which holds the previous episode's last state.
+        The public code is Pendulum-v0 only; for MountainCar this applies the same switches to
+        `Config.paper("mountaincar", ...)`, which no published code of the authors' backs.
+        """
+        base = dict(mvd_constant=False, probe="mixed",
+                    mvd_branch_state="current" if estimator in SF_KINDS else "next")
+        base.update(overrides)
+        return cls.paper(env, estimator, **base)
 
     def replace(self, **changes) -> "Config":
         return dataclasses.replace(self, **changes)
@@ -116,6 +153,14 @@ class Config:
             _check_real(name, getattr(self, name), lo=0.0)
         if self.max_grad_norm is not None:
             _check_real("max_grad_norm", self.max_grad_norm, lo=0.0)
+        if self.mvd_branch_state not in BRANCH_STATES:
+            raise ValueError(f"mvd_branch_state={self.mvd_branch_state!r}; allowed: "
+                             f"{', '.join(BRANCH_STATES)}")
+        if self.mvd_branch_state != "current" and self.estimator in SF_KINDS:
+            raise ValueError(f"mvd_branch_state={self.mvd_branch_state!r} needs branch actions; "
+                             f"estimator={self.estimator!r} has none: use 'current'")
+        if self.probe not in PROBES:
+            raise ValueError(f"probe={self.probe!r}; allowed: {', '.join(PROBES)}")
         if self.sigma_schedule not in SIGMA_SCHEDULES:
             raise ValueError(f"sigma_schedule={self.sigma_schedule!r}; allowed: "
                              f"{', '.join(SIGMA_SCHEDULES)}")
@@ -150,4 +195,5 @@ jax.tree_util.register_dataclass(
     meta_fields=[f.name for f in dataclasses.fields(Config) if f.metadata.get("static")],
 )
 
-__all__ = ["Config", "ESTIMATORS", "SIGMA_SCHEDULES", "MAX_WEIGHT_BYTES"]
+__all__ = ["Config", "ESTIMATORS", "SIGMA_SCHEDULES", "BRANCH_STATES", "PROBES",
+           "MAX_WEIGHT_BYTES"]

@@ -203,19 +203,31 @@ class _Run:
             keep = keep * (t < self.length - 1)
         return keep
 
+    def branch_continuation(self, cfg, done, t):
+        """The continuation of a branch's V(s'+-). From s_t (mvd_branch_state "current") it is
+        the executed step's. From s_{t+1} ("next", the authors' code) a branch bootstraps unless
+        its own step terminates: the code's branch envs are fresh copies that never report the
+        time limit (measured without effect beside noise, REFERENCE.md)."""
+        if cfg.mvd_branch_state == "next":
+            return 1.0 - done
+        return self.continuation(cfg, done, t)
+
     def actor_scale(self, cfg, sigma):
         """1, or 1/c for MVD when mvd_constant=False (the authors' code omits c)."""
         if cfg.estimator in est.MVD_KINDS and not cfg.mvd_constant:
             return 1.0 / est.mvd_constant(sigma)
         return 1.0
 
-    def q_hat(self, cfg, rbf, value, state, t):
+    def q_hat(self, cfg, rbf, value, state, t, continuation=None):
         """a -> Q(s_t, a) = r + gamma V(s'): one env step from `state` plus bootstrap, where
-        value(g') = V(s') for the RBF factors g' of s'."""
+        value(g') = V(s') for the RBF factors g' of s' (continuation: default the executed
+        step's, `self.continuation`)."""
+        keep = continuation or self.continuation
+
         def q(a):
             nxt = self.env.step(state, jnp.reshape(a, (1,)))
             v_next = value(rbf.factors(nxt.obs))
-            return nxt.reward + cfg.gamma * self.continuation(cfg, nxt.done, t) * v_next
+            return nxt.reward + cfg.gamma * keep(cfg, nxt.done, t) * v_next
         return q
 
     def step(self, cfg, rbf, sigma, carry, xs):
@@ -239,14 +251,24 @@ class _Run:
         actions = a[None]
         if kind in est.MVD_KINDS:
             actions = jnp.concatenate([actions, est.mvd_actions(mu, sigma, weib)])
-        # Execute them in env from s_t: observe s_{t+1}, r_{t+1} (and s+-, r+-).
-        nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions[:, None])
+        from_next = cfg.mvd_branch_state == "next"  # static: the authors' code, not Algorithm 2
+        if kind in est.MVD_KINDS and from_next:
+            # mvd_branch_state "next": a_t from s_t, then a+ and a- (still mu(s_t) +- sigma W)
+            # from s_{t+1}: a second vmapped env.step. Rows 0, 1, 2 as below.
+            executed = self.env.step(state, actions[:1])
+            branches = jax.vmap(self.env.step, in_axes=(None, 0))(executed, actions[1:, None])
+            nxt = jax.tree.map(lambda x, y: jnp.concatenate([x[None], y]), executed, branches)
+        else:
+            # Execute them in env from s_t: observe s_{t+1}, r_{t+1} (and s+-, r+-).
+            nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions[:, None])
         g_next = rbf.factors(nxt.obs)
         # The buffered states and, in the last row, s_t (next into the buffer).
         k_all = rbf.kernel_matrix(jnp.concatenate([w.g, g[None]]), g_next)
         k_buf, k_next = k_all[:-1], k_all[-1]   # phi(s_j) . phi(s'), phi(s_t) . phi(s')
         v_next = w.values(rbf, CRITIC, g_next, k_buf)  # V(s_{t+1}) (and V(s+-)), old critic
         keep = self.continuation(cfg, nxt.done, t)
+        if kind in est.MVD_KINDS and from_next:   # the branches' own continuation
+            keep = jnp.concatenate([keep[:1], self.branch_continuation(cfg, nxt.done[1:], t)])
         q = nxt.reward + cfg.gamma * keep * v_next   # Q(s_t, a) = r + gamma V(s')
         delta = q[0] - v                        # TD error
 
@@ -263,7 +285,9 @@ class _Run:
         else:                                   # pathwise: dQ/da at a_t
             value = lambda gn: (w.values(rbf, CRITIC, gn[None])[0]  # noqa: E731
                                 + branch_step * rbf.kernel(g, gn))
-            signal = jax.grad(self.q_hat(cfg, rbf, value, state, t))(a)
+            origin = jax.tree.map(lambda x: x[0], nxt) if from_next else state  # s_{t+1} or s_t
+            signal = jax.grad(self.q_hat(cfg, rbf, value, origin, t,
+                                         self.branch_continuation))(a)
         signal = signal * self.actor_scale(cfg, sigma)
         c_theta = _step_size(cfg.actor_lr, alive * signal, phi_norm, cfg.max_grad_norm)
 
@@ -272,6 +296,8 @@ class _Run:
         v = v_next[0] + c_eta * k_next[0]
         w = w.add(slot, (c_theta, c_eta), g)    # theta += c_theta phi(s_t), eta += c_eta phi(s_t)
         nxt = jax.tree.map(lambda x: x[0], nxt)
+        if cfg.probe == "mixed":  # static: keep the episode's last live state for the probe
+            nxt = jax.tree.map(lambda n, s: jnp.where(alive > 0, n, s), nxt, state)
         ret = ret + alive * nxt.reward
         alive = alive * (1.0 - nxt.done)        # a terminated episode stops learning
         return (w, nxt, g_next[0], mu, v, alive, ret), None
@@ -304,14 +330,17 @@ class _Run:
         zero = jnp.zeros((), jnp.float32)
         g = rbf.factors(state.obs)
         init = (0, theta, eta, state, g, rbf.dot(theta, g), rbf.dot(eta, g), zero + 1.0, zero)
-        _, theta, eta, *_, ret = jax.lax.while_loop(running, block, init)
-        return theta, eta, ret
+        _, theta, eta, last, *_, ret = jax.lax.while_loop(running, block, init)
+        return theta, eta, ret, last  # last: the State the episode ended in (probe "mixed")
 
-    def probe(self, cfg, rbf, theta, eta, state, sigma, key):
-        """Variance of grad_variance_samples estimates of dJ/dmu at `state`, nothing updated."""
+    def probe(self, cfg, rbf, theta, eta, state, sigma, key, origin=None):
+        """Variance (ddof=1) of grad_variance_samples estimates of dJ/dmu at `state`, nothing
+        updated: mu and V(s) at `state`, Q(s, a) one env step from `origin` (default `state`;
+        probe "mixed": the previous episode's last state, as the authors' code does)."""
         g = rbf.factors(state.obs)
         mu, v = rbf.dot(theta, g), rbf.dot(eta, g)
-        q = self.q_hat(cfg, rbf, lambda gn: rbf.dot(eta, gn), state, 0)
+        origin = state if origin is None else origin
+        q = self.q_hat(cfg, rbf, lambda gn: rbf.dot(eta, gn), origin, 0)
         keys = jax.random.split(key, cfg.grad_variance_samples)
         draws = jax.vmap(lambda k: est.gaussian_mean_grad(
             cfg.estimator, q, mu, sigma, k, baseline=v))(keys)
@@ -328,24 +357,36 @@ class _Run:
                                           (0, self.env.reset(key), zero + 1.0, zero))
         return ret
 
+    def initial_carry(self, cfg, theta, eta, run_keys):
+        """What `epoch` carries: (theta, eta), and under probe "mixed" the previous episode's
+        last State (a placeholder before the first epoch, which uses its own s_0)."""
+        if cfg.probe == "mixed":
+            return theta, eta, jax.vmap(self.env.reset)(run_keys)
+        return theta, eta
+
     def epoch(self, cfg, run_key, carry, i):
         """for i in epochs: initialise s_0; run the episode; evaluate the policy."""
-        theta, eta = carry
+        theta, eta, *last = carry               # last: [previous episode's last State] if mixed
         rbf = self.rbf(cfg)
         sigma = _sigma(cfg, i)
         k_reset, k_probe, k_steps, k_eval = jax.random.split(jax.random.fold_in(run_key, i), 4)
         state = self.env.reset(k_reset)
-        grad_var = self.probe(cfg, rbf, theta, eta, state, sigma, k_probe)
-        theta, eta, ret = self.episode(cfg, rbf, sigma, theta, eta, state, k_steps)
+        origin = None                           # probe "frozen": the env stepped from s_0
+        if cfg.probe == "mixed":                # from the previous episode's last state
+            origin = jax.tree.map(lambda s0, s: jnp.where(i == 0, s0, s), state, last[0])
+        grad_var = self.probe(cfg, rbf, theta, eta, state, sigma, k_probe, origin)
+        theta, eta, ret, final = self.episode(cfg, rbf, sigma, theta, eta, state, k_steps)
         eval_ret = self.evaluate(cfg, rbf, theta, k_eval)
         finite = jnp.isfinite(ret) & jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(eta))
-        return (theta, eta), (ret, eval_ret, grad_var, finite)
+        carry = (theta, eta, final) if cfg.probe == "mixed" else (theta, eta)
+        return carry, (ret, eval_ret, grad_var, finite)
 
-    def chunk(self, cfg, run_keys, theta, eta, epoch_ids):
-        """Epochs `epoch_ids` for every run (the leading axis of run_keys, theta and eta)."""
-        def one(run_key, th, et):
-            return jax.lax.scan(lambda c, i: self.epoch(cfg, run_key, c, i), (th, et), epoch_ids)
-        return jax.vmap(one)(run_keys, theta, eta)
+    def chunk(self, cfg, run_keys, carry, epoch_ids):
+        """Epochs `epoch_ids` for every run (the leading axis of run_keys and of every leaf of
+        carry, `initial_carry`'s (theta, eta[, last State]))."""
+        def one(run_key, c):
+            return jax.lax.scan(lambda c, i: self.epoch(cfg, run_key, c, i), c, epoch_ids)
+        return jax.vmap(one)(run_keys, carry)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -401,11 +442,13 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     theta = jax.device_put(jnp.zeros((n_pad,) + rbf.shape, jnp.float32), runs)  # start at zero
     eta = jax.device_put(jnp.zeros((n_pad,) + rbf.shape, jnp.float32), runs)
 
+    carry = jax.device_put(runner.initial_carry(cfg, theta, eta, keys), runs)
+
     # Runs are independent: each device runs its own share, with no communication.
     fn = jax.jit(jax.shard_map(runner.chunk, mesh=mesh, in_specs=(P(), P("runs"), P("runs"),
-                                                                   P("runs"), P()),
+                                                                   P()),
                                out_specs=P("runs"), check_vma=False),
-                 in_shardings=(everywhere, runs, runs, runs, everywhere), out_shardings=runs)
+                 in_shardings=(everywhere, runs, runs, everywhere), out_shardings=runs)
     compiled, compile_s = {}, 0.0
     outs, done, wall, cpu = [], 0, 0.0, 0.0
     while done < cfg.epochs:
@@ -413,10 +456,10 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
         ids = jnp.arange(done, done + size)
         if size not in compiled:
             t0 = time.perf_counter()
-            compiled[size] = fn.lower(cfg, keys, theta, eta, ids).compile()
+            compiled[size] = fn.lower(cfg, keys, carry, ids).compile()
             compile_s += time.perf_counter() - t0
         t0, c0 = time.perf_counter(), time.process_time()
-        (theta, eta), out = compiled[size](cfg, keys, theta, eta, ids)
+        carry, out = compiled[size](cfg, keys, carry, ids)
         out = jax.tree.map(np.asarray, jax.block_until_ready(out))
         wall += time.perf_counter() - t0
         cpu += time.process_time() - c0
@@ -430,7 +473,7 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
                           mean_return=float(finite.mean()) if finite.size else math.nan))
 
     ret, eval_ret, grad_var, finite = (np.concatenate(x, axis=1)[:n] for x in zip(*outs))
-    theta, eta = theta[:n], eta[:n]
+    theta, eta = carry[0][:n], carry[1][:n]
     s, r = cfg.num_seeds, cfg.num_repeats
     bad = ~finite
     diverged = np.where(bad.any(axis=1), bad.argmax(axis=1), -1).reshape(s, r)

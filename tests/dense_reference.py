@@ -60,9 +60,14 @@ def train_dense(cfg, key, env):
             eta_new = ascend(eta, alive * delta * phi, cfg.critic_lr)
             critic = eta_new if cfg.critic_first else eta
 
+            # Branches from s_t (Algorithm 2), or from s_{t+1} with a continuation that only a
+            # true termination of the branch step ends (mvd_branch_state "next", the authors' code).
+            from_next = cfg.mvd_branch_state == "next"
+
             def q_of(x):
-                s = env.step(state, jnp.reshape(x, (1,)))
-                return s.reward + cfg.gamma * keep(s.done, t) * (critic @ rbf.dense(s.obs))
+                s = env.step(nxt if from_next else state, jnp.reshape(x, (1,)))
+                cont = (1.0 - s.done) if from_next else keep(s.done, t)
+                return s.reward + cfg.gamma * cont * (critic @ rbf.dense(s.obs))
 
             if cfg.estimator == "sf":
                 signal = delta * (a - mu) / sigma**2

@@ -98,3 +98,24 @@ def test_sharding_over_two_devices_gives_the_same_runs():
     np.testing.assert_allclose(np.array(two["returns"]), np.array(one["returns"]), rtol=1e-5)
     np.testing.assert_allclose(np.array(two["theta"]), np.array(one["theta"]), rtol=1e-4,
                                atol=1e-6)
+
+
+# mvd_branch_state "next" (the authors' code): a+- stepped from s_{t+1}, bootstrapping unless the
+# branch step terminates. The paper preset takes V(s') = 0 at the time limit for the executed
+# step, so the last step tells the branches' continuation apart from the executed one's.
+@pytest.mark.parametrize("estimator", ["mvd", "pathwise"])
+def test_branches_from_the_next_state_match_dense_reference(estimator):
+    cfg = Config.paper("pendulum", estimator, episode_length=36, actor_lr=1e-3,
+                       mvd_branch_state="next", **SMALL)
+    fast = _compare(cfg)
+    current = train(cfg.replace(mvd_branch_state="current"), jax.random.key(3))
+    assert np.abs(fast.actor_weights - current.actor_weights).max() > 1e-3 * np.abs(
+        current.actor_weights).max(), "'next' must branch from another state than 'current'"
+
+
+def test_branches_from_the_next_state_at_termination_match_dense_reference():
+    env = envs.make("mountaincar", goal_position=-0.45)
+    cfg = Config.authors_code("mountaincar", "mvd", episode_length=300, actor_lr=0.05,
+                              mvd_constant=True, **SMALL)
+    fast = _compare(cfg, env=env)
+    assert 0.2 < (fast.returns > 50).mean() < 1.0, "the episodes must end at different steps"
