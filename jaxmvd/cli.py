@@ -21,11 +21,11 @@ import typing
 import warnings
 from pathlib import Path
 
-from jaxmvd.config import SIGMA_SCHEDULES, Config
+from jaxmvd.config import BRANCH_STATES, PROBES, SIGMA_SCHEDULES, Config
 from jaxmvd.estimators import ESTIMATORS, check_kind
 from jaxmvd.plots import plural, runs_text
 
-PRESETS = ("paper", "none")
+PRESETS = ("paper", "authors", "none")
 # Flags whose name is not the field's name with dashes.
 FLAG_NAMES = {"num_seeds": "seeds", "num_repeats": "repeats"}
 FIELD_HELP = {
@@ -50,7 +50,14 @@ FIELD_HELP = {
     "bootstrap_on_truncation": "bootstrap V(s') when the time limit ends an episode",
     "critic_first": "MVD branches use the critic already updated this step (authors' code)",
     "grad_variance_samples": "gradient estimates per epoch for the variance probe",
+    "mvd_branch_state": "where the MVD/pathwise branches a+- are stepped from: 'current' = s_t "
+                        "(Algorithm 2) or 'next' = s_{t+1} (the authors' code); not for SF",
+    "probe": "variance probe: 'frozen' = everything at the epoch's first state (the paper) or "
+             "'mixed' = env stepped from the previous episode's last state (the authors' code)",
 }
+# str fields with a fixed set of values: the flag offers exactly these
+CHOICES = {"sigma_schedule": SIGMA_SCHEDULES, "mvd_branch_state": BRANCH_STATES,
+           "probe": PROBES}
 TARGET_CHUNKS = 50        # jitted chunks per cell: a chunk costs one dispatch, nothing more
 PROGRESS_SECONDS = 2.0    # at most one progress line this often (the first and last always)
 EXIT_USAGE, EXIT_INTERRUPTED = 2, 130
@@ -143,8 +150,8 @@ def add_config_flags(parser: argparse.ArgumentParser, exclude=()) -> None:
         elif f.name == "env":
             kw.update(choices=envs.NAMES, metavar="NAME")
             kw["help"] += f"; one of {', '.join(envs.NAMES)}"
-        elif f.name == "sigma_schedule":
-            kw.update(choices=SIGMA_SCHEDULES)
+        elif f.name in CHOICES:
+            kw.update(choices=CHOICES[f.name])
         elif base is bool:
             kw.update(action=argparse.BooleanOptionalAction)
         elif base in (int, float):
@@ -157,7 +164,8 @@ def add_config_flags(parser: argparse.ArgumentParser, exclude=()) -> None:
 def add_common_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--preset", choices=PRESETS, default="paper",
                         help="defaults for the flags not given: the paper's Table 2 settings "
-                             "(Config.paper) or Config's own (default: paper)")
+                             "(Config.paper), the authors' public code with its slips "
+                             "(Config.authors_code) or Config's own (default: paper)")
     parser.add_argument("--seed", type=_parse_int, default=0,
                         help="root PRNG seed; run (seed i, repeat j) uses "
                              "fold_in(fold_in(key, i), j) (default: 0)")
@@ -172,6 +180,8 @@ def make_config(args, env=None, estimator=None) -> Config:
              if getattr(args, f.name, None) is not None}
     given["env"] = env or given.get("env") or Config().env
     given["estimator"] = estimator or Config().estimator
+    if args.preset == "authors":
+        return Config.authors_code(**given)
     return Config.paper(**given) if args.preset == "paper" else Config(**given)
 
 

@@ -142,6 +142,14 @@ USAGE_ERRORS = [
     ("run", ["--chunk-epochs", "0"], "--chunk-epochs", ">= 1"),
     ("run", ["--bogus"], "", "unrecognized arguments: --bogus"),
     ("reproduce", ["--repeats", "0"], "--repeats", "must be an integer >= 1"),
+    ("run", ["--estimator", "sf", "--mvd-branch-state", "next"], "--mvd-branch-state",
+     "estimator='sf' has none"),
+    ("run", ["--estimator", "mvd,sf-nobaseline", "--mvd-branch-state", "next"],
+     "--mvd-branch-state", "estimator='sf-nobaseline'"),
+    ("run", ["--mvd-branch-state", "later"], "--mvd-branch-state", "choose from 'current', 'next'"),
+    ("run", ["--probe", "thawed"], "--probe", "choose from 'frozen', 'mixed'"),
+    ("run", ["--preset", "authors", "--estimator", "sf", "--mvd-branch-state", "next"],
+     "--mvd-branch-state", "has none"),
 ]
 
 
@@ -185,8 +193,22 @@ def test_help_shows_every_config_flag_with_its_default(capsys):
     for field in dataclasses.fields(Config):
         assert flag_of(field.name) in out, field.name
     for text in ("--seeds", "--repeats", "--episode-length", "--preset", "--out", "--seed",
-                 "(default: 0.0001)", "(default: 500)", "--preset none: true"):
+                 "(default: 0.0001)", "(default: 500)", "--preset none: true",
+                 "--mvd-branch-state {current,next}", "--probe {frozen,mixed}",
+                 "(default: current)", "(default: frozen)", "{paper,authors,none}"):
         assert text in out, text
+
+
+def test_preset_authors_is_config_authors_code():
+    from jaxmvd.cli import command_parser, make_config
+    parser = command_parser("prog", "", "", "out")
+    args = parser.parse_args(["--preset", "authors", "--epochs", "7"])
+    for kind in ("sf", "mvd", "pathwise"):
+        cfg = make_config(args, env="pendulum", estimator=kind)
+        assert cfg == Config.authors_code("pendulum", kind, epochs=7), kind
+    args = parser.parse_args(["--probe", "mixed", "--mvd-branch-state", "next"])
+    cfg = make_config(args, env="mountaincar", estimator="mvd")
+    assert cfg == Config.paper("mountaincar", "mvd", probe="mixed", mvd_branch_state="next")
 
 
 def test_ctrl_c_stops_at_the_next_chunk_and_writes_nothing(tmp_path):
