@@ -84,14 +84,19 @@ class Config:
     def paper(cls, env: str = "pendulum", estimator: str = "mvd", **overrides) -> "Config":
         """The settings that reproduce the paper's Table 2 (10 seeds x 3 repeats x 500 epochs).
 
-        Where Table 1 is ambiguous or contradicted by the authors' code, the code wins, because
-        the code produced the table:
+        Where Table 1 is ambiguous or contradicted by the authors' public code, the code wins,
+        except where the table itself shows that the code behind it differs from the public
+        one (c), and except the public code's two slips (`Config.authors_code` has them):
         - env "pendulum" means gym's Pendulum-v0, the paper's (gym 0.17): "pendulum-v0".
         - sigma_schedule "std": the code anneals the standard deviation 0.5 -> 0.1 (Table 1 says
           sigma^2).
         - max_grad_norm None: Table 1 lists 0.5, but the code clips nothing, and clipping each
           update to norm 0.5 stops both estimators from learning (REFERENCE.md).
-        - mvd_constant False: the code leaves out c = 1/(sqrt(2 pi) sigma).
+        - mvd_constant True: c = 1/(sqrt(2 pi) sigma), as Algorithm 2 writes. The public code
+          leaves c out, but Table 2's Pendulum MVD fits code with c: pooled over root keys
+          0, 1, 2 (30 seeds), this preset gives -174 ± 5 with c and -194 ± 9 without, against
+          the paper's -167 ± 11. On MountainCar (no public code) c moves MVD by about -1
+          (PLACEHOLDER), outside the paper's 92 ± 0 either way. See docs/reproduction.
         - bootstrap_on_truncation False: the code takes V(s') = 0 at the time limit.
         - critic_first True: the code updates the critic before the actor.
         - episode_length None: gym's registered limits, 200 (Pendulum) and 999 (MountainCar);
@@ -100,7 +105,7 @@ class Config:
         if env in ("pendulum", "Pendulum-v1"):
             env = "pendulum-v0"
         base = dict(env=env, estimator=estimator, sigma_schedule="std", max_grad_norm=None,
-                    mvd_constant=False, bootstrap_on_truncation=False, critic_first=True)
+                    mvd_constant=True, bootstrap_on_truncation=False, critic_first=True)
         base.update(overrides)
         return cls(**base)
 
@@ -109,8 +114,8 @@ class Config:
                      **overrides) -> "Config":
         """The authors' public code as it runs, slips included: `Config.paper` plus
 
-        - mvd_constant False: the code leaves out c = 1/(sqrt(2 pi) sigma) (so does
-          `Config.paper` unless it applies c; this preset never does, override to add it).
+        - mvd_constant False: the code leaves out c = 1/(sqrt(2 pi) sigma) (`Config.paper`
+          applies it; override mvd_constant=True for the public code with c).
         - mvd_branch_state "next" (mvd, mvd-uncoupled, pathwise; SF has no branches and keeps
           "current"): the code's branch envs copy the env after `env.step`, so a+ and a- are
           stepped from s_{t+1} while mu and the update's phi are those of s_t.

@@ -126,15 +126,19 @@ def plot_returns(results: Sequence, path, *, window: int = ROLLING_WINDOW, title
     _save(fig, path)
 
 
-def plot_grad_variance(results: Sequence, path, *, title=None) -> None:
+def plot_grad_variance(results: Sequence, path, *, title=None, labels=None) -> None:
     """Figures 2 and 4: the variance of the actor-gradient estimate dJ/dmu per epoch, log axis.
 
     The line is the geometric mean over the CI units, the band its 95% CI (both in log10).
+    labels: one legend label per result (default: the estimator's); a result whose config has
+    probe "mixed" is drawn dashed, so both probes of one estimator can share the axis.
     """
     fig, ax = plt.subplots(figsize=FIGSIZE)
     means, halves = [], []
     for i, res in enumerate(results):
         kind, color = res.config.estimator, _color(res.config.estimator, i)
+        label = estimator_label(kind) if labels is None else labels[i]
+        style = "--" if getattr(res.config, "probe", "frozen") == "mixed" else "-"
         with np.errstate(divide="ignore", invalid="ignore"):
             log_var = np.where(res.grad_variance > 0, np.log10(res.grad_variance), np.nan)
         mean, half = mean_ci_per_epoch(log_var, res.diverged_epoch < 0)
@@ -142,8 +146,8 @@ def plot_grad_variance(results: Sequence, path, *, title=None) -> None:
         epochs = np.arange(1, len(mean) + 1)
         ax.fill_between(epochs, 10 ** (mean - half), 10 ** (mean + half), color=color,
                         alpha=0.2, linewidth=0)
-        ax.plot(epochs, 10 ** mean, color=color, linewidth=1.2,
-                label=f"{estimator_label(kind)}: geometric mean ± 95% CI")
+        ax.plot(epochs, 10 ** mean, color=color, linewidth=1.2, linestyle=style,
+                label=f"{label}: geometric mean ± 95% CI")
     cfg = results[0].config
     ax.set_yscale("log")
     ax.set_ylim(_limits(means, halves, log=True))

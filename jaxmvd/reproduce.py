@@ -1,19 +1,29 @@
-"""`python -m jaxmvd.reproduce`: the paper's Table 2 and Figures 1-4 in one folder.
+"""`python -m jaxmvd.reproduce`: the paper's Table 2 and Figures 1-4 in one folder, both
+variance probes, and (with --fidelity) every preset against the paper, with the gaps explained.
 
-    python -m jaxmvd.reproduce                       # 4 cells x 10 seeds x 3 repeats x 500 epochs
+    python -m jaxmvd.reproduce                  # 4 cells x 10 seeds x 3 repeats x 500 epochs, twice
+    python -m jaxmvd.reproduce --fidelity       # + every preset x root keys seed, seed+1, seed+2
     python -m jaxmvd.reproduce --seeds 2 --repeats 1 --epochs 3 --rbf-per-dim 5   # a quick check
 
 Trains Pendulum-v0 and MountainCarContinuous-v0 with SF and MVD (the paper preset, overridden by
-any Config flag of `python -m jaxmvd.run`) and writes, atomically (`jaxmvd.output`):
+any Config flag of `python -m jaxmvd.run`), each once more with the other variance probe (the
+probe changes only what is logged, never the training), and writes, atomically
+(`jaxmvd.output`):
 
-- REPRODUCTION.md: our Table 2 beside the paper's, the machine, the figures;
+- REPRODUCTION.md: our Table 2 beside the paper's, the variance by epoch range under both
+  probes, with --fidelity the fidelity table (every preset of `jaxmvd.fidelity`, pooled over three
+  root keys), a "what explains each gap" section generated from these numbers, the machine;
 - fig1_pendulum_returns.png, fig2_pendulum_grad_variance.png, fig3_mountaincar_returns.png,
   fig4_mountaincar_grad_variance.png (SF and MVD overlaid, 95% CI bands, variance on a log axis);
-- summary.json: {"<env>/<estimator>": summary, with the paper's numbers};
+  fig2_pendulum_grad_variance_probes.png, fig4_mountaincar_grad_variance_probes.png (both
+  probes of both estimators on one axis, the mixed probe dashed);
+- summary.json: {"<env>/<estimator>": summary, with the paper's numbers}, "variance_by_range",
+  and with --fidelity "fidelity";
 - pendulum/ and mountaincar/: each a complete `jaxmvd.run` output folder of the two estimators.
 """
 from __future__ import annotations
 
+import math
 import shutil
 import sys
 import time
@@ -23,62 +33,241 @@ from jaxmvd.cli import (Parser, UsageError, check_args, check_config, check_out,
                         default_out, interrupted_exit, make_config, start_command,
                         terminate_as_interrupt, train_cells, usage_exit)
 from jaxmvd.config import Config
-from jaxmvd.plots import env_label, runs_text
+from jaxmvd.estimators import MVD_KINDS, mvd_constant
+from jaxmvd.fidelity import (PAPER_ROUNDING, PAPER_TABLE2, PAPER_VARIANCE, PRESETS, inside,
+                             pooled_reward, range_labels, training_equivalent,
+                             variance_by_range)
+from jaxmvd.plots import env_label, estimator_label, plural, runs_text
 
 ENVS = ("pendulum", "mountaincar")
 PAPER_ESTIMATORS = ("sf", "mvd")
-# The paper's Table 2: reward mean, its 95% CI, CPU seconds for 500 epochs of one run.
-PAPER_TABLE2 = {
-    ("pendulum", "sf"): (-194, 16, 76), ("pendulum", "mvd"): (-167, 11, 200),
-    ("mountaincar", "sf"): (88, 1, 25), ("mountaincar", "mvd"): (92, 0, 75),
-}
 PAPER_MACHINE = "Intel Core i7-5600U (2 cores, 4 threads; a Dell Latitude E7450 laptop)"
 PAPER_EPOCHS = 500
+FIDELITY_KEYS = 3
 FIGURES = {"pendulum": ("fig1_pendulum_returns.png", "fig2_pendulum_grad_variance.png"),
            "mountaincar": ("fig3_mountaincar_returns.png", "fig4_mountaincar_grad_variance.png")}
+PROBE_FIGURES = {"pendulum": "fig2_pendulum_grad_variance_probes.png",
+                 "mountaincar": "fig4_mountaincar_grad_variance_probes.png"}
 ENV_TITLES = {"pendulum": "Pendulum", "mountaincar": "MountainCar"}
+PROBE_WORDS = {"frozen": "frozen (the paper's description)",
+               "mixed": "mixed (the authors' code)"}
+OTHER_PROBE = {"frozen": "mixed", "mixed": "frozen"}
+PRESET_BUILDERS = {"paper": Config.paper, "authors": Config.authors_code,
+                   "none": lambda env, estimator, **kw: Config(env=env, estimator=estimator, **kw)}
+PRESET_NAMES = {"paper": "the paper preset `Config.paper`",
+                "authors": "the authors' public code `Config.authors_code` (--preset authors)",
+                "none": "`Config()` (--preset none)"}
 
 
 def build_parser() -> Parser:
-    return command_parser(
+    parser = command_parser(
         "python -m jaxmvd.reproduce",
         "Reproduce the paper's Table 2 and Figures 1-4: Pendulum and MountainCar, "
         "SF and MVD, with the paper preset (each flag below overrides it).",
-        "Writes REPRODUCTION.md, fig1..fig4 PNGs, summary.json and one jaxmvd.run "
-        "folder per environment. Exit status 2: usage error; 130: interrupted "
-        "(nothing written).",
+        "Writes REPRODUCTION.md, fig1..fig4 PNGs (and Figures 2 and 4 with both probes), "
+        "summary.json and one jaxmvd.run folder per environment. Exit status 2: usage "
+        "error; 130: interrupted (nothing written).",
         "runs/reproduce-<time>", exclude=("env", "estimator"))
+    parser.add_argument("--fidelity", action="store_true",
+                        help=f"also train every preset of jaxmvd.fidelity on {FIDELITY_KEYS} root "
+                             "keys (--seed and the next ones, 30 seeds pooled) and write the "
+                             "fidelity table (about 10 min on 2 cores)")
+    return parser
 
 
-def _deviations(cfg: Config, env: str) -> dict:
-    """The fields of cfg that differ from the paper preset of its cell."""
-    paper = Config.paper(env, cfg.estimator).to_dict()
-    return {k: v for k, v in cfg.to_dict().items() if paper[k] != v}
+def _given(args) -> dict:
+    """The Config fields set on the command line."""
+    import dataclasses
+    return {f.name: getattr(args, f.name) for f in dataclasses.fields(Config)
+            if f.name not in ("env", "estimator") and getattr(args, f.name, None) is not None}
+
+
+def _deviations(cfg: Config, env: str, preset: str = "paper") -> dict:
+    """The fields of cfg that differ from its preset's config of the cell."""
+    base = PRESET_BUILDERS[preset](env, cfg.estimator).to_dict()
+    return {k: v for k, v in cfg.to_dict().items() if base[k] != v}
 
 
 def _fmt(x, digits=0) -> str:
     return "n/a" if x is None or x != x else f"{x:.{digits}f}"
 
 
+def _sci(x) -> str:
+    """A variance as 1.2e+03 -> '1.2e3'."""
+    if x is None or x != x:
+        return "n/a"
+    if x == 0:
+        return "0"
+    mant, exp = f"{x:.1e}".split("e")
+    return f"{mant}e{int(exp)}"
+
+
+def _pm(stats) -> str:
+    return f"{_fmt(stats['reward_mean'])} ± {_fmt(stats['reward_ci95'])}"
+
+
+def _cell_name(cell) -> str:
+    return f"{ENV_TITLES[cell[0]]} {cell[1].upper()}"
+
+
+# ----------------------------------------------------------------------------------------------
+# What is computed from the Results
+# ----------------------------------------------------------------------------------------------
+def variance_table(probes: dict) -> dict:
+    """{cell: {probe: [median variance per epoch range]}}."""
+    return {cell: {probe: variance_by_range([r]) for probe, r in pair.items()}
+            for cell, pair in probes.items()}
+
+
+def fidelity_table(fid_results: dict) -> dict:
+    """{cell: {preset name: pooled_reward(...) plus 'inside' and 'same_as'}} from
+    {cell: {preset name: [Results over the root keys]}}; a preset that trains exactly like an
+    earlier one of the same cell is noted as `same_as` it."""
+    table = {}
+    for cell, by_preset in fid_results.items():
+        p_mean, p_ci, _ = PAPER_TABLE2[cell]
+        rows, seen = {}, {}
+        for name, results in by_preset.items():
+            stats = pooled_reward(results)
+            stats["inside"] = inside(stats["reward_mean"], p_mean, p_ci)
+            twin = tuple(training_equivalent(r.config) for r in results[:1])
+            stats["same_as"] = seen.get(twin)
+            seen.setdefault(twin, name)
+            rows[name] = stats
+        table[cell] = rows
+    return table
+
+
+def _paired(a: dict, b: dict):
+    """(mean, 95% half-width) of a - b over the units both share (same root keys and seeds)."""
+    import numpy as np
+
+    from jaxmvd.stats import t_ci95
+    mean, half = t_ci95(np.asarray(a["unit_values"]) - np.asarray(b["unit_values"]))
+    return float(mean), float(half)
+
+
+def _move(a, b) -> str:
+    mean, half = _paired(a, b)
+    verdict = "beyond noise" if abs(mean) > half else "within noise"
+    return f"{mean:+.0f} ± {_fmt(half)} ({verdict})"
+
+
+def _label(name) -> str:
+    return next(p.label for p in PRESETS if p.name == name)
+
+
+def explain(cells: dict, variances: dict, fidelity, epochs: int) -> list:
+    """The "what explains each gap" lines, every number taken from the measured ones."""
+    lines = []
+    paper_c = Config.paper().mvd_constant
+    for cell, result in cells.items():
+        p_mean, p_ci, _ = PAPER_TABLE2[cell]
+        head = f"- **{_cell_name(cell)}** (paper {p_mean} ± {p_ci}): "
+        if fidelity is None:
+            s = result.summary()
+            where = "inside" if inside(s["reward_mean"], p_mean, p_ci) else "outside"
+            lines.append(head + f"ours {_pm(s)} (one root key), {where} the paper's interval, "
+                         f"{s['reward_mean'] - p_mean:+.0f} from its centre. Run with "
+                         "`--fidelity` to attribute the gap to the presets' differences.")
+            continue
+        rows = fidelity[cell]
+        paper = rows["paper"]
+        where = "inside" if paper["inside"] else "outside"
+        text = (f"`Config.paper` gives {_pm(paper)} ({plural(paper['units'], 'seed')} over "
+                f"{plural(paper['keys'], 'root key')}), {where} the paper's interval.")
+        if cell[1] in MVD_KINDS:
+            text += (f" Applying c moves it by {_move(rows['paper+c'], rows['paper-c'])}"
+                     f"; branching from s_(t+1) (slip 1) moves it by "
+                     f"{_move(rows['authors+c'], rows['paper+c'])} with c and "
+                     f"{_move(rows['authors'], rows['paper-c'])} without.")
+        text += (f" The paper's text (`Config()`) differs from `Config.paper` by "
+                 f"{_move(rows['text'], paper)}.")
+        ins = [n for n, r in rows.items() if r["inside"] and not r["same_as"]]
+        if ins:
+            text += " Inside the paper's interval: " + "; ".join(
+                f"{_label(n)} {_pm(rows[n])}" for n in ins) + "."
+        else:
+            best = min((n for n in rows if not rows[n]["same_as"]),
+                       key=lambda n: abs(rows[n]["reward_mean"] - p_mean))
+            edge = abs(rows[best]["reward_mean"] - p_mean) - p_ci
+            text += (f" No preset is inside; the closest is {_label(best)}, {_pm(rows[best])}, "
+                     f"{edge:.0f} beyond the interval's edge.")
+            if cell[0] == "mountaincar":
+                text += (" The authors published no MountainCar code, so this residue cannot be "
+                         "traced to a line of theirs; their runs may differ in a way no preset "
+                         "here expresses.")
+        lines.append(head + text)
+
+    if fidelity is not None:
+        both = [n for n in fidelity[("pendulum", "sf")]
+                if fidelity[("pendulum", "sf")][n]["inside"]
+                and fidelity[("pendulum", "mvd")][n]["inside"]]
+        if both:
+            lines.append("- **Pendulum SF and MVD inside at once:** " + "; ".join(
+                f"{_label(n)} (SF {_pm(fidelity[('pendulum', 'sf')][n])}, MVD "
+                f"{_pm(fidelity[('pendulum', 'mvd')][n])})" for n in both) + ".")
+        else:
+            lines.append("- **Pendulum SF and MVD inside at once:** no preset.")
+        c_rows = {on: fidelity[("pendulum", "mvd")]["paper+c" if on else "paper-c"]
+                  for on in (True, False)}
+        lines.append(f"- **`Config.paper` {'applies' if paper_c else 'leaves out'} c**: "
+                     f"Pendulum MVD is {_pm(c_rows[True])} with c and {_pm(c_rows[False])} "
+                     f"without (paper {PAPER_TABLE2[('pendulum', 'mvd')][0]} ± "
+                     f"{PAPER_TABLE2[('pendulum', 'mvd')][1]}); Algorithm 2 writes c, the public "
+                     "code leaves it out.")
+
+    labels = range_labels(epochs)
+    for cell, by_probe in variances.items():
+        level, words = PAPER_VARIANCE[cell]
+        frozen, mixed = by_probe.get("frozen"), by_probe.get("mixed")
+        if frozen is None or mixed is None:
+            continue
+        text = (f"- **{_cell_name(cell)} gradient variance** (paper: {words}): median by epochs "
+                f"{' / '.join(labels)}: frozen probe {' / '.join(map(_sci, frozen))}, mixed probe "
+                f"{' / '.join(map(_sci, mixed))}.")
+        dist = {p: abs(math.log10(v[-1] / level)) if v[-1] > 0 else math.inf
+                for p, v in by_probe.items()}
+        closer = min(dist, key=dist.get)
+        text += (f" At the end the {closer} probe is nearer the paper's level "
+                 f"({dist[closer]:.1f} decades from it, the other "
+                 f"{dist[OTHER_PROBE[closer]]:.1f}).")
+        if cell[1] == "sf" and frozen[-1] > 0:
+            text += (f" The mixed probe's TD error compares V and r of unrelated states, which "
+                     f"multiplies the SF variance by {mixed[-1] / frozen[-1]:.0f} at the end.")
+        cfg = cells[cell].config
+        if cell[1] in MVD_KINDS and cfg.mvd_constant:
+            c_lo, c_hi = (mvd_constant(s) ** 2 for s in (cfg.sigma_init, cfg.sigma_final))
+            text += (f" With c the logged MVD estimate is c (Q+ - Q-), whose variance is c^2 = "
+                     f"{c_lo:.2f} (sigma {cfg.sigma_init}) to {c_hi:.1f} (sigma "
+                     f"{cfg.sigma_final}) times that of Q+ - Q-, which the authors logged.")
+        lines.append(text)
+    return lines
+
+
+# ----------------------------------------------------------------------------------------------
+# REPRODUCTION.md
+# ----------------------------------------------------------------------------------------------
 def reproduction_md(cells: dict, *, seed: int, command: list, total_wall: float,
-                    preset: str = "paper") -> str:
-    """REPRODUCTION.md: cells maps (env, estimator) -> Result."""
+                    preset: str = "paper", probes=None, fidelity=None) -> str:
+    """REPRODUCTION.md: cells maps (env, estimator) -> Result; probes (env, estimator) ->
+    {probe: Result}; fidelity: `fidelity_table`'s output or None."""
     from jaxmvd.output import device_info, machine_info, versions
 
     first = next(iter(cells.values())).config
     epochs = first.epochs
     machine, vers, dev = machine_info(), versions(), device_info()
-    deviations = {f"{env}/{kind}": _deviations(r.config, env) for (env, kind), r in cells.items()}
+    deviations = {f"{env}/{kind}": _deviations(r.config, env, preset)
+                  for (env, kind), r in cells.items()}
     changed = sorted({k for d in deviations.values() for k in d})
 
     lines = ["# Reproduction of Table 2 and Figures 1-4", ""]
-    base = "the paper preset `Config.paper`" if preset == "paper" else "`Config()` (--preset none)"
     lines += [f"Command: `{' '.join(command)}`  ", f"Date: {time.strftime('%Y-%m-%d %H:%M:%S')}  ",
-              f"Settings: {base}, root seed {seed}, {runs_text(first)} per cell."]
+              f"Settings: {PRESET_NAMES[preset]}, root seed {seed}, {runs_text(first)} per cell."]
     if changed:
         shown = ", ".join(f"{k}={next(d[k] for d in deviations.values() if k in d)!r}"
                           for k in changed)
-        lines += ["", f"**Changed from the paper preset: {shown}. These numbers are a quick check, "
+        lines += ["", f"**Changed from the preset: {shown}. These numbers are a quick check, "
                       "not comparable to the paper's.**"]
     lines += ["", "## Table 2", "",
               f"| Environment | Gradient | Reward ± 95% CI (ours) | Reward ± 95% CI (paper) "
@@ -107,7 +296,76 @@ def reproduction_md(cells: dict, *, seed: int, command: list, total_wall: float,
         "CPU s per run: the process CPU time of the cell (all runs trained as one vectorised, "
         "jitted computation, compilation excluded) divided by its number of runs; the paper "
         "timed one run after another. Wall s: the cell's training time, compilation excluded. "
-        f"All four cells together took {total_wall:.0f} s of wall time, compilation included.",
+        f"Everything this command trained took {total_wall:.0f} s of wall time, compilation "
+        "included.",
+    ]
+
+    if probes:
+        labels = range_labels(epochs)
+        variances = variance_table(probes)
+        lines += ["", "## Gradient variance under both probes", "",
+                  "| Environment | Gradient | Probe | " + " | ".join(
+                      f"median, epochs {lab}" for lab in labels) + " | Paper |",
+                  "|---|---|---|" + "---|" * len(labels) + "---|"]
+        for cell, by_probe in variances.items():
+            for probe in ("frozen", "mixed"):
+                if probe in by_probe:
+                    lines.append(f"| {ENV_TITLES[cell[0]]} | {cell[1].upper()} | "
+                                 f"{PROBE_WORDS[probe]} | "
+                                 + " | ".join(_sci(v) for v in by_probe[probe])
+                                 + f" | {PAPER_VARIANCE[cell][1]} |")
+        lines += ["", "The variance of the cell's "
+                  f"{first.grad_variance_samples} estimates of dJ/dmu at each epoch's start, "
+                  "nothing updated, with ddof=1 under both probes (the authors' np.var has "
+                  f"ddof=0: {(first.grad_variance_samples - 1) / first.grad_variance_samples:.1f}"
+                  " times ours); the median over the runs and epochs of each range, root seed "
+                  f"{seed}. Frozen: mu, V(s) and the env step all at the epoch's first state. "
+                  "Mixed: mu and V(s) at the epoch's first state, the env stepped from the "
+                  "previous episode's last state. Both probes see the same training."]
+
+    if fidelity:
+        cells_order = list(fidelity)
+        lines += ["", "## Fidelity: every preset against the paper", "",
+                  "| Preset | " + " | ".join(_cell_name(c) for c in cells_order) + " |",
+                  "|---|" + "---|" * len(cells_order),
+                  "| paper's Table 2 | " + " | ".join(
+                      f"{PAPER_TABLE2[c][0]} ± {PAPER_TABLE2[c][1]}" for c in cells_order) + " |"]
+        paper_c = Config.paper().mvd_constant
+        for p in PRESETS:
+            label = p.label
+            if p.name == ("paper+c" if paper_c else "paper-c"):
+                label += " (= `Config.paper`)"
+            row = []
+            for c in cells_order:
+                stats = fidelity[c][p.name]
+                if stats["same_as"] and p.mvd_only and c[1] not in MVD_KINDS:
+                    base = p.name.replace("+c", "").replace("-c", "")
+                    row.append(f"= {_label(base)} (no c in SF)")
+                elif stats["same_as"] and c[1] not in MVD_KINDS:
+                    row.append(f"{_pm(stats)} (= {_label(stats['same_as'])}'s training)")
+                else:
+                    row.append(_pm(stats) + (" **inside**" if stats["inside"] else ""))
+            lines.append(f"| {label} | " + " | ".join(row) + " |")
+        any_cell = fidelity[cells_order[0]]["paper"]
+        lines += ["", f"Each cell: {plural(any_cell['units'], 'seed')} "
+                  f"({plural(any_cell['keys'], 'root key')} from {seed} x "
+                  f"{plural(first.num_seeds, 'seed')}, each seed's "
+                  f"{plural(first.num_repeats, 'repeat')} averaged), the mean of the last "
+                  f"{min(100, epochs)} epochs ± the Student-t 95% interval over them. "
+                  f"**inside**: within the paper's interval, widened by {PAPER_ROUNDING} for its "
+                  "rounding to whole numbers. c = 1/(sqrt(2 pi) sigma) enters only the MVD "
+                  "update; the probe changes only what is logged, so rows that train alike "
+                  "say so instead of repeating. `Config()`: Algorithm 2 as written (Pendulum-v1, "
+                  "V(s') bootstrapped at the time limit, actor before critic, c). "
+                  "`Config.authors_code`: the public code, with its two slips (branches from "
+                  "s_(t+1), the mixed probe) and without c; on MountainCar, for which no code "
+                  "is public, the same switches by analogy."]
+
+    if probes:
+        lines += ["", "## What explains each gap", ""]
+        lines += explain(cells, variance_table(probes), fidelity, epochs)
+
+    lines += [
         "",
         "## Machines", "",
         f"- Ours: {machine['cpu_model']}, {machine['cpu_count']} logical CPUs "
@@ -126,15 +384,20 @@ def reproduction_md(cells: dict, *, seed: int, command: list, total_wall: float,
     for env, names in FIGURES.items():
         for caption, name in zip(captions[env], names):
             lines += [f"### {caption}", "", f"![{caption}]({name})", ""]
+        if probes:
+            caption = (f"{captions[env][1]}, both probes (solid: frozen, the paper's "
+                       "description; dashed: mixed, the authors' code)")
+            lines += [f"### {caption}", "", f"![{caption}]({PROBE_FIGURES[env]})", ""]
     lines += ["The per-environment folders (`pendulum/`, `mountaincar/`) hold each cell's "
               "config.json, results.npz and summary.json (see `jaxmvd.output`)."]
     return "\n".join(lines) + "\n"
 
 
 def write_reproduction(folder, cells: dict, *, seed: int, command: list, total_wall: float,
-                       preset: str = "paper") -> None:
-    """Fill `folder`: one jaxmvd.run folder per environment, the figures, the table."""
+                       preset: str = "paper", probes=None, fid_results=None) -> None:
+    """Fill `folder`: one jaxmvd.run folder per environment, the figures, the tables."""
     from jaxmvd.output import write_json, write_run
+    from jaxmvd.plots import plot_grad_variance
 
     folder = Path(folder)
     summaries = {}
@@ -148,20 +411,82 @@ def write_reproduction(folder, cells: dict, *, seed: int, command: list, total_w
             summaries[f"{env}/{r.config.estimator}"] = dict(
                 r.summary(), paper=dict(reward_mean=mean, reward_ci95=ci,
                                         cpu_seconds_per_run_500_epochs=cpu))
+        if probes:
+            pairs = [(kind, probe, probes[(env, kind)][probe]) for kind in PAPER_ESTIMATORS
+                     for probe in ("frozen", "mixed")]
+            first = pairs[0][2].config
+            plot_grad_variance([r for *_, r in pairs], folder / PROBE_FIGURES[env],
+                               labels=[f"{estimator_label(k)}, {p} probe" for k, p, _ in pairs],
+                               title=f"{env_label(first.env)}: gradient-estimator variance, "
+                                     f"frozen and mixed probes\n{runs_text(first)}")
+    fidelity = fidelity_table(fid_results) if fid_results else None
+    first = next(iter(cells.values())).config
+    if probes:
+        summaries["variance_by_range"] = {
+            f"{env}/{kind}": dict(epochs=range_labels(first.epochs), **by_probe)
+            for (env, kind), by_probe in variance_table(probes).items()}
+    if fidelity:
+        summaries["fidelity"] = {
+            f"{env}/{kind}": {name: {k: v for k, v in stats.items() if k != "unit_values"}
+                              for name, stats in rows.items()}
+            for (env, kind), rows in fidelity.items()}
     write_json(folder / "summary.json", summaries)
     (folder / "REPRODUCTION.md").write_text(
         reproduction_md(cells, seed=seed, command=command, total_wall=total_wall,
-                        preset=preset))
+                        preset=preset, probes=probes, fidelity=fidelity))
+
+
+# ----------------------------------------------------------------------------------------------
+# What is trained
+# ----------------------------------------------------------------------------------------------
+def plan(args, cells: list) -> tuple:
+    """(jobs, wanted): the unique (Config, root key, label) to train, and where each table
+    finds its Results: ('table', cell), ('probe', cell, probe), ('fidelity', cell, preset,
+    key) -> (Config, key). A fidelity preset that trains exactly like a job already planned
+    (same training, only the probe or, for SF, c differing) reuses it for its reward."""
+    jobs, wanted, by_training = [], {}, {}
+
+    def add(cfg, key, label, exact=True):
+        twin = (training_equivalent(cfg), key)
+        if (cfg, key) in {(c, k) for c, k, _ in jobs}:
+            return cfg, key
+        if not exact and twin in by_training:
+            return by_training[twin]
+        jobs.append((cfg, key, label))
+        by_training.setdefault(twin, (cfg, key))
+        return cfg, key
+
+    for env, kind in cells:
+        cfg = make_config(args, env=env, estimator=kind)
+        wanted[("table", (env, kind))] = add(cfg, args.seed, "")
+        wanted[("probe", (env, kind), cfg.probe)] = (cfg, args.seed)
+    for env, kind in cells:
+        cfg, _ = wanted[("table", (env, kind))]
+        other = cfg.replace(probe=OTHER_PROBE[cfg.probe])
+        wanted[("probe", (env, kind), other.probe)] = add(other, args.seed,
+                                                          f"{other.probe} probe: ")
+    if args.fidelity:
+        given = _given(args)
+        for env, kind in cells:
+            for p in PRESETS:
+                cfg = p.make(env, kind, **given)
+                for key in range(args.seed, args.seed + FIDELITY_KEYS):
+                    wanted[("fidelity", (env, kind), p.name, key)] = add(
+                        cfg, key, f"fidelity {p.name}, key {key}: ", exact=False)
+    return jobs, wanted
 
 
 def main(argv=None) -> int:
     args, prog = start_command(build_parser, argv)
     command = prog.split() + list(sys.argv[1:] if argv is None else argv)
-    keys = [(env, kind) for env in ENVS for kind in PAPER_ESTIMATORS]
+    cells = [(env, kind) for env in ENVS for kind in PAPER_ESTIMATORS]
     try:
         check_args(args)
-        cfgs = [make_config(args, env=env, estimator=kind) for env, kind in keys]
-        for cfg in cfgs:
+        if args.fidelity and args.seed + FIDELITY_KEYS > 2**32:
+            raise UsageError("--seed", f"seed={args.seed}: --fidelity uses seed to seed+"
+                                       f"{FIDELITY_KEYS - 1}, which must be < 2**32")
+        jobs, wanted = plan(args, cells)
+        for cfg, _, _ in jobs:
             check_config(cfg)
         out = check_out(args.out or default_out("reproduce"))
     except UsageError as err:
@@ -170,13 +495,24 @@ def main(argv=None) -> int:
     start = time.perf_counter()
     try:
         with terminate_as_interrupt():
-            results = train_cells(cfgs, args.seed, args.chunk_epochs,
-                                  prefix=lambda i: f"[{i + 1}/{len(cfgs)}] ")
+            done = {}
+            for n, (cfg, key, label) in enumerate(jobs):
+                done[(cfg, key)] = train_cells(
+                    [cfg], key, args.chunk_epochs,
+                    prefix=lambda i, n=n, label=label: f"[{n + 1}/{len(jobs)}] {label}")[0]
+            table = {cell: done[wanted[("table", cell)]] for cell in cells}
+            probes = {cell: {p: done[wanted[("probe", cell, p)]] for p in ("frozen", "mixed")}
+                      for cell in cells}
+            fid = None
+            if args.fidelity:
+                keys = range(args.seed, args.seed + FIDELITY_KEYS)
+                fid = {cell: {p.name: [done[wanted[("fidelity", cell, p.name, k)]]
+                                       for k in keys] for p in PRESETS} for cell in cells}
             from jaxmvd.output import atomic_folder
             with atomic_folder(out) as tmp:
-                write_reproduction(tmp, dict(zip(keys, results)), seed=args.seed,
-                                   command=command, total_wall=time.perf_counter() - start,
-                                   preset=args.preset)
+                write_reproduction(tmp, table, seed=args.seed, command=command,
+                                   total_wall=time.perf_counter() - start, preset=args.preset,
+                                   probes=probes, fid_results=fid)
     except KeyboardInterrupt as err:
         return interrupted_exit(prog, err)
 

@@ -36,7 +36,7 @@ def _compare(cfg, env=None, rtol=2e-4):
 
 @pytest.mark.parametrize("estimator", ["sf", "sf-nobaseline", "mvd", "mvd-uncoupled", "pathwise"])
 def test_paper_preset_matches_dense_reference(estimator):
-    # critic first, no c, V(s') = 0 at the time limit (the authors' code)
+    # critic first, V(s') = 0 at the time limit (the authors' code), with c
     cfg = Config.paper("pendulum", estimator, episode_length=60, actor_lr=1e-3, **SMALL)
     fast = _compare(cfg)
     assert np.abs(fast.actor_weights).max() > 0  # the actor moved: the comparison means something
@@ -115,7 +115,7 @@ def test_branches_from_the_next_state_match_dense_reference(estimator):
 
 def test_branches_from_the_next_state_at_termination_match_dense_reference():
     env = envs.make("mountaincar", goal_position=-0.45)
-    cfg = Config.authors_code("mountaincar", "mvd", episode_length=300, actor_lr=0.05,
-                              mvd_constant=True, **SMALL)
+    # the public code without c: the actor's signal is Q+ - Q-
+    cfg = Config.authors_code("mountaincar", "mvd", episode_length=300, actor_lr=0.05, **SMALL)
     fast = _compare(cfg, env=env)
     assert 0.2 < (fast.returns > 50).mean() < 1.0, "the episodes must end at different steps"

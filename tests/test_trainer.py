@@ -199,7 +199,9 @@ def test_paper_config_follows_the_authors_code():
     cfg = Config.paper("pendulum", "sf", epochs=7)
     assert cfg.env == "pendulum-v0" and cfg.estimator == "sf" and cfg.epochs == 7
     assert cfg.max_grad_norm is None and cfg.sigma_schedule == "std"
-    assert cfg.mvd_constant is False and cfg.bootstrap_on_truncation is False
+    # c as Algorithm 2 writes it (Table 2 fits code with c); the public code's slips left out
+    assert cfg.mvd_constant is True and cfg.bootstrap_on_truncation is False
+    assert (cfg.mvd_branch_state, cfg.probe) == ("current", "frozen")
     assert cfg.critic_first is True
     assert (cfg.actor_lr, cfg.critic_lr, cfg.gamma) == (1e-4, 5e-3, 0.99)
     assert (cfg.sigma_init, cfg.sigma_final, cfg.rbf_per_dim, cfg.rbf_width) == (0.5, 0.1, 15, 0.1)
