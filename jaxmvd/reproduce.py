@@ -200,9 +200,10 @@ def explain(cells: dict, variances: dict, fidelity, epochs: int) -> list:
         lines.append(head + text)
 
     if fidelity is not None:
-        both = [n for n in fidelity[("pendulum", "sf")]
+        both = [n for n in fidelity[("pendulum", "sf")]          # MVD twins listed once
                 if fidelity[("pendulum", "sf")][n]["inside"]
-                and fidelity[("pendulum", "mvd")][n]["inside"]]
+                and fidelity[("pendulum", "mvd")][n]["inside"]
+                and not fidelity[("pendulum", "mvd")][n]["same_as"]]
         if both:
             lines.append("- **Pendulum SF and MVD inside at once:** " + "; ".join(
                 f"{_label(n)} (SF {_pm(fidelity[('pendulum', 'sf')][n])}, MVD "

@@ -5,7 +5,8 @@ features (`jaxmvd.features`). `train(cfg, key)` is one jitted computation: every
 repeat) is a `vmap` lane and the lanes are sharded over the devices; epochs are a `lax.scan`;
 an episode is a `lax.while_loop` over blocks of BLOCK steps (a `lax.scan` each), which stops
 once every lane's episode has terminated; the executed action and the MVD's + and - branch
-actions are one vmapped `env.step` from the same state.
+actions are one vmapped `env.step` from the same state (with mvd_branch_state "next", the
+authors' code, the branches are a second one from the executed step's next state).
 
 The trainer sees the environment only through brax's `Env` interface (`reset`, `step`,
 `action_size`) plus what the env says of itself: `observation_low` / `observation_high` (the RBF
@@ -46,10 +47,11 @@ class Result:
     """What `train` returns. Arrays are NumPy, indexed (seed, repeat, epoch).
 
     returns: the training episode's summed reward. eval_returns: one episode with the mean
-    action after each epoch ("Evaluate policy"). grad_variance: the variance of
+    action after each epoch ("Evaluate policy"). grad_variance: the variance (ddof=1) of
     `cfg.grad_variance_samples` actor-gradient estimates dJ/dmu at the epoch's first state, with
     nothing updated (Figures 2 and 4; the estimate is the actor's signal as the update uses it,
-    so with mvd_constant=False it is Q+ - Q-, as the authors' code logs).
+    so with mvd_constant=False it is Q+ - Q-, as the authors' code logs; with probe "mixed" the
+    env is stepped from the previous episode's last state, as the authors' code does).
     diverged_epoch: (seed, repeat) -> first epoch with a NaN or inf in the weights or the
     return, -1 if none. actor_weights, critic_weights: final theta and eta, (seed, repeat, F).
     timings: compile_seconds, run_seconds (wall), cpu_seconds (process CPU while running).

@@ -244,34 +244,102 @@ def test_reproduce_tiny_writes_table_and_four_figures(tmp_path):
     proc = cli("jaxmvd.reproduce", *TINY, "--epochs", 3, "--out", out, cwd=tmp_path, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert_no_traceback(proc.stderr)
-    for i, cell in enumerate(["pendulum-v0 sf", "pendulum-v0 mvd", "mountaincar sf",
-                              "mountaincar mvd"]):
-        assert f"[{i + 1}/4] {cell}: epoch 3/3" in proc.stderr
+    cells = ["pendulum-v0 sf", "pendulum-v0 mvd", "mountaincar sf", "mountaincar mvd"]
+    for i, cell in enumerate(cells):
+        assert f"[{i + 1}/8] {cell}: epoch 3/3" in proc.stderr
+        assert f"[{i + 5}/8] mixed probe: {cell}: epoch 3/3" in proc.stderr  # the other probe
     assert proc.stdout.startswith("# Reproduction") and f"results: {out}" in proc.stdout
 
     figures = ["fig1_pendulum_returns.png", "fig2_pendulum_grad_variance.png",
-               "fig3_mountaincar_returns.png", "fig4_mountaincar_grad_variance.png"]
+               "fig3_mountaincar_returns.png", "fig4_mountaincar_grad_variance.png",
+               "fig2_pendulum_grad_variance_probes.png",
+               "fig4_mountaincar_grad_variance_probes.png"]
     assert sorted(p.name for p in out.iterdir()) == sorted(
         ["REPRODUCTION.md", "summary.json", "pendulum", "mountaincar", *figures])
     for name in figures:
         assert_png(out / name)
     md = (out / "REPRODUCTION.md").read_text()
-    for paper in ("-194 ± 16", "-167 ± 11", "88 ± 1", "92 ± 0", "i7-5600U"):
-        assert paper in md
-    rows = [ln for ln in md.splitlines() if ln.startswith(("| Pendulum |", "| MountainCar |"))]
+    sections = {part.split("\n")[0]: part for part in md.split("\n## ")}
+    for paper in ("-194 ± 16", "-167 ± 11", "88 ± 1", "92 ± 0"):
+        assert paper in sections["Table 2"]
+    assert "i7-5600U" in md
+    rows = [ln for ln in sections["Table 2"].splitlines() if ln.startswith(("| Pendulum |",
+                                                                           "| MountainCar |"))]
     assert len(rows) == 4 and all(ln.count("|") == 10 for ln in rows), rows
-    assert "Changed from the paper preset" in md and "jax " in md
+    variance_rows = [ln for ln in sections["Gradient variance under both probes"].splitlines()
+                     if ln.startswith(("| Pendulum |", "| MountainCar |"))]
+    assert len(variance_rows) == 8 and sum("mixed" in ln for ln in variance_rows) == 4
+    gaps = sections["What explains each gap"]
+    assert gaps.count("- **") == 8 and "--fidelity" in gaps  # 4 rewards, 4 variances
+    assert "Fidelity" not in md  # only with --fidelity
+    assert "Changed from the preset" in md and "jax " in md
     for name in figures:
         assert f"]({name})" in md
 
     summary = json.loads((out / "summary.json").read_text())
-    assert sorted(summary) == ["mountaincar/mvd", "mountaincar/sf", "pendulum/mvd", "pendulum/sf"]
+    assert sorted(summary) == ["mountaincar/mvd", "mountaincar/sf", "pendulum/mvd", "pendulum/sf",
+                               "variance_by_range"]
     assert summary["pendulum/mvd"]["paper"]["reward_mean"] == -167
+    by_range = summary["variance_by_range"]["pendulum/sf"]
+    assert by_range["epochs"] == ["0-1", "1-2", "2-3"] and len(by_range["mixed"]) == 3
     for env, features in (("pendulum", 5**3), ("mountaincar", 5**2)):
         loaded = output.load_results(out / env)
         assert list(loaded) == ["sf", "mvd"]
         assert loaded["sf"]["returns"].shape == (2, 1, 3)
         assert loaded["mvd"]["actor_weights"].shape == (2, 1, features)
+
+
+def test_fidelity_table_and_gap_section_come_from_the_numbers(tmp_path):
+    """write_reproduction on hand-made Results: a preset whose returns are put inside the
+    paper's interval is marked and named; the same tables with other numbers say otherwise."""
+    from jaxmvd import fidelity, reproduce
+
+    def fake(env, kind, preset, level, seed):
+        cfg = fidelity.preset_configs(env, kind, num_seeds=3, num_repeats=2, epochs=120,
+                                      rbf_per_dim=5)[preset]
+        r = _fake_result(kind, seed=seed)
+        returns = level + np.random.default_rng(seed).standard_normal(r.returns.shape)
+        return dataclasses.replace(r, config=cfg, returns=returns)
+
+    def tables(good):
+        levels = {}
+        for cell, (mean, ci, _) in fidelity.PAPER_TABLE2.items():
+            for p in fidelity.PRESETS:
+                # presets that train alike get the same level: for SF all but Config()
+                hit = good == p.name or (good == "paper" and p.name == "paper+c") or (
+                    cell[1] == "sf" and "text" not in (good, p.name))
+                levels[cell, p.name] = mean if hit else mean - 10 * ci - 20
+        fid = {cell: {p.name: [fake(*cell, p.name, levels[cell, p.name], k) for k in range(3)]
+                      for p in fidelity.PRESETS} for cell in fidelity.PAPER_TABLE2}
+        cells = {cell: by[("paper")][0] for cell, by in fid.items()}
+        probes = {cell: {"frozen": r, "mixed": dataclasses.replace(
+            r, config=r.config.replace(probe="mixed"), grad_variance=r.grad_variance * 1e3)}
+            for cell, r in cells.items()}
+        folder = tmp_path / good
+        folder.mkdir()
+        reproduce.write_reproduction(folder, cells, seed=0, command=["python"], total_wall=1.0,
+                                     probes=probes, fid_results=fid)
+        return (folder / "REPRODUCTION.md").read_text(), json.loads(
+            (folder / "summary.json").read_text())
+
+    md, summary = tables("authors+c")
+    fid_md = md.split("## Fidelity")[1].split("\n## ")[0]
+    row = next(ln for ln in fid_md.splitlines() if ln.startswith("| `Config.authors_code`, with"))
+    assert row.count("**inside**") == 2, row      # MVD only: for SF the row says so instead
+    assert row.count("no c in SF") == 2, row
+    assert "Pendulum SF and MVD inside at once:** `Config.authors_code`, with c (SF -194" in md
+    assert summary["fidelity"]["pendulum/mvd"]["authors+c"]["inside"] is True
+    assert summary["fidelity"]["pendulum/mvd"]["paper"]["inside"] is False
+    assert md.count("At the end the frozen probe is nearer") == 4  # fake mixed = 1e3 x frozen
+
+    md, summary = tables("paper")
+    assert "Pendulum SF and MVD inside at once:** `Config.paper` (SF -194" in md
+    assert summary["fidelity"]["mountaincar/sf"]["paper"]["inside"] is True
+
+    md, _ = tables("text")
+    assert "Pendulum SF and MVD inside at once:** `Config()`" in md
+    assert "MountainCar MVD** (paper 92 ± 0): `Config.paper` gives" in md
+    assert "outside the paper's interval" in md and "No preset is inside" not in md
 
 
 # ----------------------------------------------------------------------------------------------
