@@ -22,10 +22,11 @@ PAPER_TABLE2 = {
     ("pendulum", "sf"): (-194, 16, 76), ("pendulum", "mvd"): (-167, 11, 200),
     ("mountaincar", "sf"): (88, 1, 25), ("mountaincar", "mvd"): (92, 0, 75),
 }
-# The paper's Section 6 on Figures 2 and 4: the level of each estimator's variance, in words.
+# The paper's Section 6 on Figures 2 and 4: each estimator's variance at the end of the run,
+# and in words.
 PAPER_VARIANCE = {
     ("pendulum", "sf"): (1e5, "around 1e5"),
-    ("pendulum", "mvd"): (1e0, "around 1, decreasing to 1e-1 after 500 epochs"),
+    ("pendulum", "mvd"): (1e-1, "around 1, decreasing to 1e-1 after 500 epochs"),
     ("mountaincar", "sf"): (1e5, "around 1e5"),
     ("mountaincar", "mvd"): (1e-2, "around 1e-2"),
 }

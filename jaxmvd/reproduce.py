@@ -102,8 +102,13 @@ def _sci(x) -> str:
     return f"{mant}e{int(exp)}"
 
 
-def _pm(stats) -> str:
-    return f"{_fmt(stats['reward_mean'])} ± {_fmt(stats['reward_ci95'])}"
+def _pm(stats, digits=1) -> str:
+    return f"{_fmt(stats['reward_mean'], digits)} ± {_fmt(stats['reward_ci95'], digits)}"
+
+
+def _signed(x, digits=1) -> str:
+    text = f"{x:+.{digits}f}"
+    return text[1:] if float(text) == 0 else text  # no "-0.0"
 
 
 def _cell_name(cell) -> str:
@@ -150,11 +155,15 @@ def _paired(a: dict, b: dict):
 def _move(a, b) -> str:
     mean, half = _paired(a, b)
     verdict = "beyond noise" if abs(mean) > half else "within noise"
-    return f"{mean:+.0f} ± {_fmt(half)} ({verdict})"
+    return f"{_signed(mean)} ± {_fmt(half, 1)} ({verdict})"
 
 
 def _label(name) -> str:
     return next(p.label for p in PRESETS if p.name == name)
+
+
+# How a table cell names the preset whose training it shares.
+SHORT = {"text": "`Config()`", "paper": "`Config.paper`", "authors": "`Config.authors_code`"}
 
 
 def explain(cells: dict, variances: dict, fidelity, epochs: int) -> list:
@@ -168,7 +177,7 @@ def explain(cells: dict, variances: dict, fidelity, epochs: int) -> list:
             s = result.summary()
             where = "inside" if inside(s["reward_mean"], p_mean, p_ci) else "outside"
             lines.append(head + f"ours {_pm(s)} (one root key), {where} the paper's interval, "
-                         f"{s['reward_mean'] - p_mean:+.0f} from its centre. Run with "
+                         f"{_signed(s['reward_mean'] - p_mean)} from its centre. Run with "
                          "`--fidelity` to attribute the gap to the presets' differences.")
             continue
         rows = fidelity[cell]
@@ -184,15 +193,16 @@ def explain(cells: dict, variances: dict, fidelity, epochs: int) -> list:
         text += (f" The paper's text (`Config()`) differs from `Config.paper` by "
                  f"{_move(rows['text'], paper)}.")
         ins = [n for n, r in rows.items() if r["inside"] and not r["same_as"]]
+        best = min((n for n in rows if not rows[n]["same_as"]),
+                   key=lambda n: abs(rows[n]["reward_mean"] - p_mean))
         if ins:
             text += " Inside the paper's interval: " + "; ".join(
                 f"{_label(n)} {_pm(rows[n])}" for n in ins) + "."
+            text += f" Nearest the paper's figure: {_label(best)}."
         else:
-            best = min((n for n in rows if not rows[n]["same_as"]),
-                       key=lambda n: abs(rows[n]["reward_mean"] - p_mean))
             edge = abs(rows[best]["reward_mean"] - p_mean) - p_ci
             text += (f" No preset is inside; the closest is {_label(best)}, {_pm(rows[best])}, "
-                     f"{edge:.0f} beyond the interval's edge.")
+                     f"{edge:.1f} beyond the interval's edge.")
             if cell[0] == "mountaincar":
                 text += (" The authors published no MountainCar code, so this residue cannot be "
                          "traced to a line of theirs; their runs may differ in a way no preset "
@@ -230,9 +240,14 @@ def explain(cells: dict, variances: dict, fidelity, epochs: int) -> list:
         dist = {p: abs(math.log10(v[-1] / level)) if v[-1] > 0 else math.inf
                 for p, v in by_probe.items()}
         closer = min(dist, key=dist.get)
-        text += (f" At the end the {closer} probe is nearer the paper's level "
+        text += (f" At the end the {closer} probe is nearer the paper's {_sci(level)} "
                  f"({dist[closer]:.1f} decades from it, the other "
                  f"{dist[OTHER_PROBE[closer]]:.1f}).")
+        trend = {p: v[-1] / v[0] for p, v in by_probe.items() if v[0] > 0}
+        if len(trend) == 2:
+            text += " From the first range to the last the variance " + " and ".join(
+                f"{'rises' if t > 1 else 'falls'} {max(t, 1 / t):.2g}-fold under the {p} probe"
+                for p, t in trend.items()) + "."
         if cell[1] == "sf" and frozen[-1] > 0:
             text += (f" The mixed probe's TD error compares V and r of unrelated states, which "
                      f"multiplies the SF variance by {mixed[-1] / frozen[-1]:.0f} at the end.")
@@ -341,9 +356,9 @@ def reproduction_md(cells: dict, *, seed: int, command: list, total_wall: float,
                 stats = fidelity[c][p.name]
                 if stats["same_as"] and p.mvd_only and c[1] not in MVD_KINDS:
                     base = p.name.replace("+c", "").replace("-c", "")
-                    row.append(f"= {_label(base)} (no c in SF)")
+                    row.append(f"= {SHORT[base]}: no c in SF")
                 elif stats["same_as"] and c[1] not in MVD_KINDS:
-                    row.append(f"{_pm(stats)} (= {_label(stats['same_as'])}'s training)")
+                    row.append(f"{_pm(stats)} (the training of {SHORT[stats['same_as']]})")
                 else:
                     row.append(_pm(stats) + (" **inside**" if stats["inside"] else ""))
             lines.append(f"| {label} | " + " | ".join(row) + " |")
