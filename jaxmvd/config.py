@@ -94,9 +94,10 @@ class Config:
           update to norm 0.5 stops both estimators from learning (REFERENCE.md).
         - mvd_constant True: c = 1/(sqrt(2 pi) sigma), as Algorithm 2 writes. The public code
           leaves c out, but Table 2's Pendulum MVD fits code with c: pooled over root keys
-          0, 1, 2 (30 seeds), this preset gives -174 ± 5 with c and -194 ± 9 without, against
-          the paper's -167 ± 11. On MountainCar (no public code) c moves MVD by about -1
-          (PLACEHOLDER), outside the paper's 92 ± 0 either way. See docs/reproduction.
+          0, 1, 2 (30 seeds; `python -m jaxmvd.reproduce --fidelity`), this preset gives
+          -174.4 ± 5.3 with c and -193.8 ± 9.3 without, against the paper's -167 ± 11. On
+          MountainCar, whose code is not public, c costs about 1 (87.3 ± 0.4 with, 88.2 ± 0.3
+          without), outside the paper's 92 ± 0 either way, so Pendulum decides.
         - bootstrap_on_truncation False: the code takes V(s') = 0 at the time limit.
         - critic_first True: the code updates the critic before the actor.
         - episode_length None: gym's registered limits, 200 (Pendulum) and 999 (MountainCar);
@@ -118,7 +119,9 @@ class Config:
           applies it; override mvd_constant=True for the public code with c).
         - mvd_branch_state "next" (mvd, mvd-uncoupled, pathwise; SF has no branches and keeps
           "current"): the code's branch envs copy the env after `env.step`, so a+ and a- are
-          stepped from s_{t+1} while mu and the update's phi are those of s_t.
+          stepped from s_{t+1} while mu and the update's phi are those of s_t. (With c this
+          gives Pendulum MVD -166.8 ± 2.5 over 30 seeds, the paper's -167 ± 11; `Config.paper`
+          keeps Algorithm 2's s_t, whose -174.4 ± 5.3 is inside the interval too.)
         - probe "mixed": the code's variance probe takes mu and V(s) from a fresh reset state
           but steps the training env, which holds the previous episode's last state.
         The public code is Pendulum-v0 only; for MountainCar this applies the same switches to

@@ -118,6 +118,9 @@ def test_probes_against_a_hand_computation_at_known_states(estimator):
         np.testing.assert_allclose(got, want, rtol=2e-4, err_msg=f"{origin} epoch {epoch}")
     assert not np.isclose(mixed.grad_variance[0, 0, 1], frozen.grad_variance[0, 0, 1],
                           rtol=1e-2), "the two probes must look at different states"
+    # the last state is carried from one jitted chunk to the next
+    chunked = train(cfg.replace(probe="mixed"), KEY, env=env, chunk_epochs=1)
+    np.testing.assert_array_equal(chunked.grad_variance, mixed.grad_variance)
 
 
 def test_mixed_probe_on_a_terminating_env_steps_from_the_terminal_state():
