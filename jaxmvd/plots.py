@@ -191,13 +191,15 @@ def draw_sigma(results: Sequence, ax, *, title=None) -> None:
     ax.legend(fontsize="small", loc="best")
 
 
-def plot_grad_variance(results: Sequence, path, *, title=None) -> None:
+def plot_grad_variance(results: Sequence, path, *, title=None, labels=None) -> None:
     """Figures 2 and 4: the variance of the actor-gradient estimate dJ/dmu per epoch, log axis.
 
     The line is the geometric mean over the CI units, the band its 95% CI (both in log10).
+    labels: one legend label per result (default: the estimator's); a result whose config has
+    probe "mixed" is drawn dashed, so both probes of one estimator can share the axis.
     """
     fig, ax = plt.subplots(figsize=FIGSIZE)
-    draw_log_variance(results, ax, "grad_variance", title=title)
+    draw_log_variance(results, ax, "grad_variance", title=title, labels=labels)
     _save(fig, path)
 
 
@@ -208,9 +210,11 @@ def plot_sigma_grad_variance(results: Sequence, path, *, title=None) -> None:
     _save(fig, path)
 
 
-def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, title=None) -> None:
+def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, title=None,
+                      labels=None) -> None:
     """The variance per epoch of `attr` ("grad_variance": dJ/dmu, "sigma_grad_variance":
-    dJ/dsigma) on a log axis into `ax`; Results without it are skipped."""
+    dJ/dsigma) on a log axis into `ax`; Results without it are skipped. labels: as for
+    `plot_grad_variance`."""
     means, halves = [], []
     for i, res in enumerate(results):
         kind = res.config.cell_name
@@ -218,6 +222,9 @@ def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, tit
         values = getattr(res, attr, None)
         if values is None:
             continue
+        label = result_label(res) if labels is None else labels[i]
+        mixed = getattr(res.config, "probe", "frozen") == "mixed"
+        style = "--" if mixed else _style(res)
         with np.errstate(divide="ignore", invalid="ignore"):
             log_var = np.where(values > 0, np.log10(values), np.nan)
         mean, half = mean_ci_per_epoch(log_var, res.diverged_epoch < 0)
@@ -225,8 +232,8 @@ def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, tit
         epochs = np.arange(1, len(mean) + 1)
         ax.fill_between(epochs, 10 ** (mean - half), 10 ** (mean + half), color=color,
                         alpha=0.2, linewidth=0)
-        ax.plot(epochs, 10 ** mean, color=color, linewidth=1.2, linestyle=_style(res),
-                label=f"{result_label(res)}: geometric mean ± 95% CI")
+        ax.plot(epochs, 10 ** mean, color=color, linewidth=1.2, linestyle=style,
+                label=f"{label}: geometric mean ± 95% CI")
     cfg = results[0].config
     which = "μ" if attr == "grad_variance" else "σ"
     ax.set_yscale("log")

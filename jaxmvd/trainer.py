@@ -7,7 +7,9 @@ groups of at most GROUP_LANES lanes one after the other (a `lax.map`), so that a
 weights stay in the CPU's cache; epochs are a `lax.scan`;
 an episode is a `lax.while_loop` over blocks of BLOCK steps (a `lax.scan` each), which stops
 once every lane's episode has terminated; the executed action and the MVD's branch actions (+
-and - for the mean, and M and N for a learned std) are one vmapped `env.step` from the same state.
+and - for the mean, and M and N for a learned std) are one vmapped `env.step` from the same state
+(with mvd_branch_state "next", the authors' code, the branches are a second one from the
+executed step's next state).
 
 With sigma_schedule="learn" sigma is a parameter of each run (log sigma, carried between epochs);
 each step updates the critic, the actor's mean and log sigma from the same sample and the same
@@ -64,11 +66,12 @@ class Result:
     """What `train` returns. Arrays are NumPy, indexed (seed, repeat, epoch).
 
     returns: the training episode's summed reward. eval_returns: one episode with the mean
-    action after each epoch ("Evaluate policy"). grad_variance: the variance of
+    action after each epoch ("Evaluate policy"). grad_variance: the variance (ddof=1) of
     `cfg.grad_variance_samples` actor-gradient estimates dJ/dmu at the epoch's first state, with
     nothing updated (Figures 2 and 4; the estimate is the actor's signal as the update uses it,
-    so with mvd_constant=False it is Q+ - Q-, as the authors' code logs); after a switch, that of
-    the estimator in use. sigma: the policy's std at the start of each epoch (the schedule's
+    so with mvd_constant=False it is Q+ - Q-, as the authors' code logs; with probe "mixed" the
+    env is stepped from the previous episode's last state, as the authors' code does); after a
+    switch, that of the estimator in use. sigma: the policy's std at the start of each epoch (the schedule's
     value, or the learned sigma). sigma_grad_variance: with sigma_schedule="learn", the variance
     of as many estimates of dJ/dsigma (`gaussian_std_grad`, the unbiased d/dsigma, not the
     log-sigma step) at the same state and Q-hat as grad_variance; None when sigma is not
@@ -240,19 +243,31 @@ class _Run:
             keep = keep * (t < self.length - 1)
         return keep
 
+    def branch_continuation(self, cfg, done, t):
+        """The continuation of a branch's V(s'+-). From s_t (mvd_branch_state "current") it is
+        the executed step's. From s_{t+1} ("next", the authors' code) a branch bootstraps unless
+        its own step terminates: the code's branch envs are fresh copies that never report the
+        time limit (measured without effect beside noise, REFERENCE.md)."""
+        if cfg.mvd_branch_state == "next":
+            return 1.0 - done
+        return self.continuation(cfg, done, t)
+
     def actor_scale(self, cfg, sigma):
         """1, or 1/c for MVD when mvd_constant=False (the authors' code omits c)."""
         if cfg.estimator in est.MVD_KINDS and not cfg.mvd_constant:
             return 1.0 / est.mvd_constant(sigma)
         return 1.0
 
-    def q_hat(self, cfg, rbf, value, state, t):
+    def q_hat(self, cfg, rbf, value, state, t, continuation=None):
         """a -> Q(s_t, a) = r + gamma V(s'): one env step from `state` plus bootstrap, where
-        value(g') = V(s') for the RBF factors g' of s'."""
+        value(g') = V(s') for the RBF factors g' of s' (continuation: default the executed
+        step's, `self.continuation`)."""
+        keep = continuation or self.continuation
+
         def q(a):
             nxt = self.env.step(state, jnp.reshape(a, (1,)))
             v_next = value(rbf.factors(nxt.obs))
-            return nxt.reward + cfg.gamma * self.continuation(cfg, nxt.done, t) * v_next
+            return nxt.reward + cfg.gamma * keep(cfg, nxt.done, t) * v_next
         return q
 
     def step(self, cfg, rbf, sigma, carry, xs):
@@ -286,14 +301,24 @@ class _Run:
             if learn:
                 branches.append(est.std_mvd_actions(mu, sigma, maxw))
         actions = jnp.concatenate([a[None], *branches])
-        # Execute them in env from s_t: observe s_{t+1}, r_{t+1} (and the branches' s', r).
-        nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions[:, None])
+        from_next = cfg.mvd_branch_state == "next"  # static: the authors' code, not Algorithm 2
+        if kind in est.MVD_KINDS and from_next:
+            # mvd_branch_state "next": a_t from s_t, then the branches (still mu(s_t) +- sigma W,
+            # and mu(s_t) + sigma M, N) from s_{t+1}: a second vmapped env.step.
+            executed = self.env.step(state, actions[:1])
+            stepped = jax.vmap(self.env.step, in_axes=(None, 0))(executed, actions[1:, None])
+            nxt = jax.tree.map(lambda x, y: jnp.concatenate([x[None], y]), executed, stepped)
+        else:
+            # Execute them in env from s_t: observe s_{t+1}, r_{t+1} (and the branches' s', r).
+            nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions[:, None])
         g_next = rbf.factors(nxt.obs)
         # The buffered states and, in the last row, s_t (next into the buffer).
         k_all = rbf.kernel_matrix(jnp.concatenate([w.g, g[None]]), g_next)
         k_buf, k_next = k_all[:-1], k_all[-1]   # phi(s_j) . phi(s'), phi(s_t) . phi(s')
         v_next = w.values(rbf, CRITIC, g_next, k_buf)  # V(s_{t+1}) (and V(s+-)), old critic
         keep = self.continuation(cfg, nxt.done, t)
+        if kind in est.MVD_KINDS and from_next:   # the branches' own continuation
+            keep = jnp.concatenate([keep[:1], self.branch_continuation(cfg, nxt.done[1:], t)])
         q = nxt.reward + cfg.gamma * keep * v_next   # Q(s_t, a) = r + gamma V(s')
         delta = q[0] - v                        # TD error
 
@@ -310,7 +335,9 @@ class _Run:
         else:                                   # pathwise: dQ/da at a_t
             value = lambda gn: (w.values(rbf, CRITIC, gn[None])[0]  # noqa: E731
                                 + branch_step * rbf.kernel(g, gn))
-            signal = jax.grad(self.q_hat(cfg, rbf, value, state, t))(a)
+            origin = jax.tree.map(lambda x: x[0], nxt) if from_next else state  # s_{t+1} or s_t
+            signal = jax.grad(self.q_hat(cfg, rbf, value, origin, t,
+                                         self.branch_continuation))(a)
         if learn:                               # the same Q-hat's estimate of dQ/dsigma
             if kind in est.SF_KINDS:            # (Q - V(s)) ((a - mu)^2 - sigma^2) / sigma^3
                 signal_sigma = est.score_function_std(q[0], a, mu, sigma,
@@ -331,6 +358,8 @@ class _Run:
         v = v_next[0] + c_eta * k_next[0]
         w = w.add(slot, (c_theta, c_eta), g)    # theta += c_theta phi(s_t), eta += c_eta phi(s_t)
         nxt = jax.tree.map(lambda x: x[0], nxt)
+        if cfg.probe == "mixed":  # static: keep the episode's last live state for the probe
+            nxt = jax.tree.map(lambda n, s: jnp.where(alive > 0, n, s), nxt, state)
         ret = ret + alive * nxt.reward
         alive = alive * (1.0 - nxt.done)        # a terminated episode stops learning
         return (w, nxt, g_next[0], mu, v, sigma, alive, ret), None
@@ -372,16 +401,19 @@ class _Run:
         g = rbf.factors(state.obs)
         init = (0, theta, eta, state, g, rbf.dot(theta, g), rbf.dot(eta, g), sigma, zero + 1.0,
                 zero)
-        _, theta, eta, *_, sigma, _, ret = jax.lax.while_loop(running, block, init)
-        return theta, eta, sigma, ret
+        _, theta, eta, last, _, _, _, sigma, _, ret = jax.lax.while_loop(running, block, init)
+        return theta, eta, sigma, ret, last  # last: the State the episode ended in (probe "mixed")
 
-    def probe(self, cfg, rbf, theta, eta, state, sigma, key):
-        """Variance of grad_variance_samples estimates of dJ/dmu at `state`, nothing updated;
-        with a learned sigma also that of as many estimates of dJ/dsigma (keys from
+    def probe(self, cfg, rbf, theta, eta, state, sigma, key, origin=None):
+        """Variance (ddof=1) of grad_variance_samples estimates of dJ/dmu at `state`, nothing
+        updated: mu and V(s) at `state`, Q(s, a) one env step from `origin` (default `state`;
+        probe "mixed": the previous episode's last state, as the authors' code does). With a
+        learned sigma also that of as many estimates of dJ/dsigma (keys from
         fold_in(key, grad_variance_samples), the stream after the mean's), else None."""
         g = rbf.factors(state.obs)
         mu, v = rbf.dot(theta, g), rbf.dot(eta, g)
-        q = self.q_hat(cfg, rbf, lambda gn: rbf.dot(eta, gn), state, 0)
+        origin = state if origin is None else origin
+        q = self.q_hat(cfg, rbf, lambda gn: rbf.dot(eta, gn), origin, 0)
         n = cfg.grad_variance_samples
         keys = jax.random.split(key, n)
         draws = jax.vmap(lambda k: est.gaussian_mean_grad(
@@ -405,19 +437,31 @@ class _Run:
                                           (0, self.env.reset(key), zero + 1.0, zero))
         return ret
 
+    def initial_carry(self, cfg, theta, eta, log_sigma, run_keys):
+        """What `epoch` carries: (theta, eta, log sigma), and under probe "mixed" the previous
+        episode's last State (a placeholder before the first epoch, which uses its own s_0)."""
+        if cfg.probe == "mixed":
+            return theta, eta, log_sigma, jax.vmap(self.env.reset)(run_keys)
+        return theta, eta, log_sigma
+
     def epoch(self, cfg, run_key, carry, i):
         """for i in epochs: initialise s_0; run the episode; evaluate the policy.
 
-        carry: theta, eta and log sigma (the learned parameter; passed through unused when
-        sigma follows a schedule)."""
-        theta, eta, log_sigma = carry
+        carry: `initial_carry`'s theta, eta, log sigma (the learned parameter; passed through
+        unused when sigma follows a schedule) and, under probe "mixed", the previous episode's
+        last State."""
+        theta, eta, log_sigma, *last = carry
         rbf = self.rbf(cfg)
         learn = _learns_sigma(cfg)
         sigma = jnp.exp(log_sigma) if learn else _sigma(cfg, i)
         k_reset, k_probe, k_steps, k_eval = jax.random.split(jax.random.fold_in(run_key, i), 4)
         state = self.env.reset(k_reset)
-        grad_var, sigma_grad_var = self.probe(cfg, rbf, theta, eta, state, sigma, k_probe)
-        theta, eta, sigma_end, ret = self.episode(cfg, rbf, sigma, theta, eta, state, k_steps)
+        origin = None                           # probe "frozen": the env stepped from s_0
+        if cfg.probe == "mixed":                # from the previous episode's last state
+            origin = jax.tree.map(lambda s0, s: jnp.where(i == 0, s0, s), state, last[0])
+        grad_var, sigma_grad_var = self.probe(cfg, rbf, theta, eta, state, sigma, k_probe, origin)
+        theta, eta, sigma_end, ret, final = self.episode(cfg, rbf, sigma, theta, eta, state,
+                                                         k_steps)
         eval_ret = self.evaluate(cfg, rbf, theta, k_eval)
         finite = jnp.isfinite(ret) & jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(eta))
         # Named per-epoch outputs: each becomes a Result field of that name ("finite" becomes
@@ -427,31 +471,29 @@ class _Run:
         if learn:
             log_sigma = jnp.log(sigma_end)
             out.update(finite=finite & jnp.isfinite(log_sigma), sigma_grad_variance=sigma_grad_var)
-        return (theta, eta, log_sigma), out
+        return (theta, eta, log_sigma) + ((final,) if cfg.probe == "mixed" else ()), out
 
-    def chunk(self, cfg, lane_values, run_keys, theta, eta, log_sigma, epoch_ids):
-        """Epochs `epoch_ids` for every lane (the leading axis of lane_values' arrays, run_keys,
-        theta, eta and log_sigma). A lane is one run; lane_values maps Config leaf names to one
-        value per lane (a sweep's points), the other leaves are cfg's."""
-        def one(values, run_key, th, et, ls):
+    def chunk(self, cfg, lane_values, run_keys, carry, epoch_ids):
+        """Epochs `epoch_ids` for every lane (the leading axis of lane_values' arrays, run_keys
+        and every leaf of carry, `initial_carry`'s). A lane is one run; lane_values maps Config
+        leaf names to one value per lane (a sweep's points), the other leaves are cfg's."""
+        def one(values, run_key, c):
             lane_cfg = cfg.replace(**values) if values else cfg
-            return jax.lax.scan(lambda c, i: self.epoch(lane_cfg, run_key, c, i), (th, et, ls),
-                                epoch_ids)
-        return jax.vmap(one)(lane_values, run_keys, theta, eta, log_sigma)
+            return jax.lax.scan(lambda c, i: self.epoch(lane_cfg, run_key, c, i), c, epoch_ids)
+        return jax.vmap(one)(lane_values, run_keys, carry)
 
-    def grouped_chunk(self, groups, cfg, lane_values, run_keys, theta, eta, log_sigma,
-                      epoch_ids):
+    def grouped_chunk(self, groups, cfg, lane_values, run_keys, carry, epoch_ids):
         """`chunk` for `groups` groups of lanes one after the other (a `lax.map` over groups of
         a vmapped chunk): each group's weights stay in the CPU's cache for the whole chunk,
         where one vmap over hundreds of lanes would stream every lane's weights from memory at
         every step (Pendulum, paper preset: 0.26 ms per run-epoch at 15 lanes a device, 0.37
         at 150). groups == 1 is the plain vmap."""
         if groups == 1:
-            return self.chunk(cfg, lane_values, run_keys, theta, eta, log_sigma, epoch_ids)
+            return self.chunk(cfg, lane_values, run_keys, carry, epoch_ids)
         split = lambda x: x.reshape((groups, -1) + x.shape[1:])  # noqa: E731
         merge = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
         out = jax.lax.map(lambda xs: self.chunk(cfg, *xs, epoch_ids),
-                          jax.tree.map(split, (lane_values, run_keys, theta, eta, log_sigma)))
+                          jax.tree.map(split, (lane_values, run_keys, carry)))
         return jax.tree.map(merge, out)
 
 
@@ -590,15 +632,16 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
     # carried through when sigma follows a schedule)
     sigma_init = lane_values.get("sigma_init", np.full(n_pad, cfg.sigma_init, np.float32))
     log_sigma = np.log(np.asarray(sigma_init, np.float64)).astype(np.float32)
-    lane_values, keys, theta, eta, log_sigma = _place_inputs(mesh, lane_values, keys, zeros,
-                                                             zeros, log_sigma)
+    # host values, computed alike on every process
+    carry = jax.tree.map(np.asarray, runner.initial_carry(cfg, zeros, zeros, log_sigma, keys))
+    lane_values, keys, carry = _place_inputs(mesh, lane_values, keys, carry)
 
     runs, everywhere = NamedSharding(mesh, P("runs")), NamedSharding(mesh, P())
     # Runs are independent: each device runs its own share, with no communication.
     fn = jax.jit(jax.shard_map(functools.partial(runner.grouped_chunk, groups), mesh=mesh,
-                               in_specs=(P(),) + (P("runs"),) * 5 + (P(),),
+                               in_specs=(P(),) + (P("runs"),) * 3 + (P(),),
                                out_specs=P("runs"), check_vma=False),
-                 in_shardings=(everywhere,) + (runs,) * 5 + (everywhere,),
+                 in_shardings=(everywhere,) + (runs,) * 3 + (everywhere,),
                  out_shardings=runs)
     lanes = (tuple(sorted((k, v.dtype) for k, v in lane_values.items())),
              _env_key(env, (runner.low, runner.high, runner.length)), n_pad, groups, devices)
@@ -611,15 +654,13 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
             + (size,)
         if key not in _COMPILED:
             t0 = time.perf_counter()
-            _COMPILED[key] = (fn.lower(args, lane_values, keys, theta, eta, log_sigma,
-                                       ids).compile(), env)
+            _COMPILED[key] = (fn.lower(args, lane_values, keys, carry, ids).compile(), env)
             compile_s += time.perf_counter() - t0
             while len(_COMPILED) > MAX_COMPILED:
                 _COMPILED.popitem(last=False)
         _COMPILED.move_to_end(key)
         t0, c0 = time.perf_counter(), time.process_time()
-        (theta, eta, log_sigma), out = _COMPILED[key][0](args, lane_values, keys, theta, eta,
-                                                         log_sigma, ids)
+        carry, out = _COMPILED[key][0](args, lane_values, keys, carry, ids)
         out = _fetch_outputs(out)
         wall += time.perf_counter() - t0
         cpu += time.process_time() - c0
@@ -631,7 +672,7 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
                           elapsed=wall + compile_s, compile_seconds=compile_s, run_seconds=wall,
                           mean_return=float(finite.mean()) if finite.size else math.nan))
     outs = {name: np.concatenate([o[name] for o in outs], axis=1)[:n] for name in outs[0]}
-    theta, eta = _fetch_outputs((theta, eta))
+    theta, eta = _fetch_outputs(carry[:2])
     # With several processes: the slowest process's wall time, the CPU time of all of them.
     timings = distributed.combine_timings(dict(compile_seconds=compile_s, run_seconds=wall,
                                                cpu_seconds=cpu), runs)
