@@ -214,7 +214,11 @@ def markdown(res) -> str:
     from jaxmvd.output import cpu_model
     lines = ["# Sweeps: benchmark", "",
              f"Machine: {cpu_model()}, {os.cpu_count()} cores; jax devices: "
-             f"{res['devices']}. Command: `{res['command']}`.", ""]
+             f"{res['devices']}. Command: `{res['command']}`.",
+             "Load average (1, 5, 15 min) at the start "
+             f"{', '.join(f'{x:.1f}' for x in res['load_average_start'])}, at the end "
+             f"{', '.join(f'{x:.1f}' for x in res['load_average_end'])}: figures taken on a busy "
+             "machine are slower and noisier than a quiet one's.", ""]
     if "sweep" in res:
         s = res["sweep"]
         c = s["config"]
@@ -269,7 +273,7 @@ def main(argv=None):
     def log(msg):
         print(msg, file=sys.stderr, flush=True)
 
-    res = dict(devices=len(jax.devices()),
+    res = dict(devices=len(jax.devices()), load_average_start=list(os.getloadavg()),
                command="python benchmarks/sweep.py " + " ".join(sys.argv[1:] if argv is None
                                                                  else argv))
     if "sweep" not in args.skip:
@@ -282,6 +286,7 @@ def main(argv=None):
         res["cli"] = bench_cli(args, log)
     if "readme" not in args.skip:
         res["readme"] = bench_readme(args, log)
+    res["load_average_end"] = list(os.getloadavg())
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "sweep.json").write_text(json.dumps(res, indent=2) + "\n")
