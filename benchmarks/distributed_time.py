@@ -1,7 +1,7 @@
-"""One `train` cell in one process against the same cell in two processes (jax.distributed).
+"""One `train` cell (or one sweep) in one process against the same in two processes.
 
     python benchmarks/distributed_time.py [--env pendulum] [--estimator mvd] [--epochs 500]
-                                          [--devices 2] [--repeats 2]
+                                          [--devices 2] [--repeats 2] [--sweep 1e-5,1e-4,...]
 
 Launches, alternately and --repeats times each, on this machine (127.0.0.1):
 - one process with --devices CPU devices;
@@ -10,7 +10,8 @@ and prints, per launch, the wall time from starting the processes to the last on
 (Python and JAX start-up, jax.distributed's rendezvous, compiling, training, gathering), and
 what `Result.timings` says (compile_seconds, run_seconds: the slowest process; cpu_seconds: all
 processes), with the medians, and whether the two launches' returns are bit-identical.
-The cell is the paper preset's (`Config.paper(env, estimator)`, 10 seeds x 3 repeats).
+The cell is the paper preset's (`Config.paper(env, estimator)`, 10 seeds x 3 repeats); with
+--sweep, it is `jaxmvd.sweep` of that cell over those actor_lr values (points x 30 runs).
 """
 from __future__ import annotations
 
@@ -35,12 +36,18 @@ def worker(args) -> None:
         distributed.initialize(f"127.0.0.1:{args.port}", args.processes, args.process_id)
     import jax
 
-    from jaxmvd import Config, train
-    r = train(Config.paper(args.env, args.estimator, epochs=args.epochs), jax.random.key(0))
+    from jaxmvd import Config, sweep, train
+    cfg = Config.paper(args.env, args.estimator, epochs=args.epochs)
+    if args.sweep:
+        r = sweep(cfg, jax.random.key(0), actor_lr=[float(x) for x in args.sweep.split(",")])
+        reward = r.best()["reward_mean"]
+    else:
+        r = train(cfg, jax.random.key(0))
+        reward = r.summary()["reward_mean"]
     if distributed.is_main_process():
         print(json.dumps(dict(r.timings, devices=jax.device_count(),
                               returns_sha1=hashlib.sha1(r.returns.tobytes()).hexdigest(),
-                              reward_mean=r.summary()["reward_mean"])))
+                              reward_mean=reward)))
     distributed.shutdown()
 
 
@@ -52,6 +59,7 @@ def launch(args, processes: int) -> dict:
                XLA_FLAGS=f"--xla_force_host_platform_device_count={args.devices // processes}")
     base = [sys.executable, __file__, "--env", args.env, "--estimator", args.estimator,
             "--epochs", str(args.epochs), "--worker", "--processes", str(processes),
+            *(["--sweep", args.sweep] if args.sweep else []),
             "--port", str(port)]
     start = time.perf_counter()
     procs = [subprocess.Popen(base + ["--process-id", str(i)], env=env, text=True,
@@ -78,6 +86,8 @@ def main(argv=None) -> None:
     p.add_argument("--devices", type=int, default=os.cpu_count() or 2,
                    help="CPU devices in all (one process: all; two: half each; default: cores)")
     p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--sweep", default=None, metavar="LR,LR,...",
+                   help="time jaxmvd.sweep over these actor_lr values instead of one train cell")
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--processes", type=int, default=1, help=argparse.SUPPRESS)
     p.add_argument("--process-id", type=int, default=0, help=argparse.SUPPRESS)
@@ -96,7 +106,8 @@ def main(argv=None) -> None:
                   f"launch {r['launch_wall']:.1f} s, compile {r['compile_seconds']:.1f} s, "
                   f"train {r['run_seconds']:.2f} s, CPU {r['cpu_seconds']:.2f} s", flush=True)
     same = len({r["returns_sha1"] for rs in rows.values() for r in rs}) == 1
-    print(f"\n{args.env} {args.estimator}, paper preset, 30 runs x {args.epochs} epochs, "
+    what = f"a sweep of actor_lr {args.sweep}, " if args.sweep else ""
+    print(f"\n{args.env} {args.estimator}, paper preset, {what}30 runs x {args.epochs} epochs, "
           f"{args.devices} CPU devices in all; medians of {args.repeats}\n")
     print("| processes x devices | launch wall s | compile s | train (run_seconds) s | CPU s |")
     print("|---|---|---|---|---|")

@@ -407,14 +407,9 @@ def main(argv=None) -> int:
     except UsageError as err:
         return usage_exit(prog, err)
 
-    import jax
     start = time.perf_counter()
-    cache = tempfile.mkdtemp(prefix="jaxmvd-study-cache-")
-    # JAX's persistent compilation cache: the pilot's sigma_lr values and the switches' phases
-    # are the same programs as other cells (only leaves differ), so they compile once.
-    jax.config.update("jax_compilation_cache_dir", cache)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    # The pilot's sigma_lr values and the switches' phases are the same programs as other cells
+    # (only leaves differ): train's in-process cache compiles each once.
     try:
         with terminate_as_interrupt():
             pilot_keys = [(env, k, lr) for env in ENVS for k in LEARN_ESTIMATORS for lr in lrs]
@@ -493,8 +488,6 @@ def main(argv=None) -> int:
                 _replace_folder(tmp_out, out)
     except KeyboardInterrupt as err:
         return interrupted_exit(prog, err)
-    finally:
-        shutil.rmtree(cache, ignore_errors=True)
 
     md = (out / "STUDY.md").read_text()
     print(md.split("## 1. Learned")[0].rstrip())

@@ -131,12 +131,8 @@ def test_phases_and_cell_name():
 # ------------------------------------------------------------------------------------------------
 def _main(argv, capsys):
     from jaxmvd.run import main
-    try:
-        code = main(list(map(str, argv)))
-    except SystemExit as exit_:
-        code = exit_.code
-    out, err = capsys.readouterr()
-    return code, out, err
+    from tests.test_cli import _main_in_process
+    return _main_in_process(main, argv, capsys)
 
 
 CLI_ERRORS = [
