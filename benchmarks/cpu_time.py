@@ -80,6 +80,7 @@ def main(argv=None) -> None:
     import jax.numpy as jnp
 
     import reference_numpy
+    import jaxmvd
     from jaxmvd import Config, train
     from jaxmvd.output import cpu_model
 
@@ -89,6 +90,9 @@ def main(argv=None) -> None:
           f"{len(devices)} {devices[0].platform} device(s)", flush=True)
 
     def timed(cfg):
+        # every measurement compiles, as a first call in a fresh process does: train keeps its
+        # compiled programs in-process, which would hide the compile time of the repeats
+        jaxmvd.clear_compile_cache()
         r = train(cfg, key)
         t = r.timings
         return dict(compile_s=t["compile_seconds"], wall_s=t["run_seconds"],
