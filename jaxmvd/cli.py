@@ -734,6 +734,31 @@ def distributed_exit(prog: str, err: Exception) -> int:
     return EXIT_ERROR
 
 
+def run_command(args, prog: str, out, work, write):
+    """What every command does once its arguments are checked: join the processes (with
+    --distributed or --coordinator), run `work()` with Ctrl-C and SIGTERM as a clean stop, and
+    in process 0 write its result into `out`, whole or not at all, with `write(folder, result)`.
+
+    Returns (exit status, result, main): status is None when all went well (the caller then
+    prints, in the main process only), else the code to exit with, after one line on stderr."""
+    try:
+        main = join_processes(args, prog)
+    except distributed.DistributedError as err:
+        return distributed_exit(prog, err), None, False
+    try:
+        with terminate_as_interrupt():
+            result = work()
+            if main:
+                from jaxmvd.output import atomic_folder
+                with atomic_folder(out) as tmp:
+                    write(tmp, result)
+    except KeyboardInterrupt as err:
+        return interrupted_exit(prog, err), None, main
+    finally:
+        leave_processes()
+    return None, result, main
+
+
 def start_command(build, argv):
     """What every command does first: parse argv with the parser `build()` makes, quiet the NaN
     statistics warnings, turn on the persistent compilation cache. (One CPU device per core is `import jaxmvd`'s doing:

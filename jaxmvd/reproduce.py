@@ -30,11 +30,9 @@ import time
 from pathlib import Path
 
 from jaxmvd.cli import (Parser, UsageError, check_args, check_config, check_out, command_parser,
-                        default_out, distributed_exit, interrupted_exit, join_processes,
-                        leave_processes, make_config, start_command, terminate_as_interrupt,
-                        train_cells, usage_exit)
+                        default_out, make_config, run_command, start_command, train_cells,
+                        usage_exit)
 from jaxmvd.config import Config
-from jaxmvd.distributed import DistributedError
 from jaxmvd.estimators import MVD_KINDS, mvd_constant
 from jaxmvd.fidelity import (PAPER_ROUNDING, PAPER_TABLE2, PAPER_VARIANCE, PRESETS, inside,
                              pooled_reward, range_labels, training_equivalent,
@@ -511,36 +509,33 @@ def main(argv=None) -> int:
     except UsageError as err:
         return usage_exit(prog, err)
 
-    try:
-        main_process = join_processes(args, prog)
-    except DistributedError as err:
-        return distributed_exit(prog, err)
     start = time.perf_counter()
-    try:
-        with terminate_as_interrupt():
-            done = {}
-            for n, (cfg, key, label) in enumerate(jobs):
-                done[(cfg, key)] = train_cells(
-                    [cfg], key, args.chunk_epochs,
-                    prefix=lambda i, n=n, label=label: f"[{n + 1}/{len(jobs)}] {label}")[0]
-            table = {cell: done[wanted[("table", cell)]] for cell in cells}
-            probes = {cell: {p: done[wanted[("probe", cell, p)]] for p in ("frozen", "mixed")}
-                      for cell in cells}
-            fid = None
-            if args.fidelity:
-                keys = range(args.seed, args.seed + FIDELITY_KEYS)
-                fid = {cell: {p.name: [done[wanted[("fidelity", cell, p.name, k)]]
-                                       for k in keys] for p in PRESETS} for cell in cells}
-            if main_process:
-                from jaxmvd.output import atomic_folder
-                with atomic_folder(out) as tmp:
-                    write_reproduction(tmp, table, seed=args.seed, command=command,
-                                       total_wall=time.perf_counter() - start,
-                                       preset=args.preset, probes=probes, fid_results=fid)
-    except KeyboardInterrupt as err:
-        return interrupted_exit(prog, err)
-    finally:
-        leave_processes()
+
+    def work():
+        done = {}
+        for n, (cfg, key, label) in enumerate(jobs):
+            done[(cfg, key)] = train_cells(
+                [cfg], key, args.chunk_epochs,
+                prefix=lambda i, n=n, label=label: f"[{n + 1}/{len(jobs)}] {label}")[0]
+        table = {cell: done[wanted[("table", cell)]] for cell in cells}
+        probes = {cell: {p: done[wanted[("probe", cell, p)]] for p in ("frozen", "mixed")}
+                  for cell in cells}
+        fid = None
+        if args.fidelity:
+            keys = range(args.seed, args.seed + FIDELITY_KEYS)
+            fid = {cell: {p.name: [done[wanted[("fidelity", cell, p.name, k)]]
+                                   for k in keys] for p in PRESETS} for cell in cells}
+        return table, probes, fid
+
+    def write(folder, result):
+        table, probes, fid = result
+        write_reproduction(folder, table, seed=args.seed, command=command,
+                           total_wall=time.perf_counter() - start, preset=args.preset,
+                           probes=probes, fid_results=fid)
+
+    status, _, main_process = run_command(args, prog, out, work, write)
+    if status is not None:
+        return status
     if not main_process:
         return 0
 

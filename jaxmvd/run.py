@@ -21,11 +21,9 @@ from __future__ import annotations
 import sys
 
 from jaxmvd.cli import (UsageError, check_args, check_config, check_out, command_parser,
-                        default_out, distributed_exit, interrupted_exit, join_processes,
-                        leave_processes, make_config, start_command, table_header, table_line,
-                        terminate_as_interrupt, train_cells, usage_exit)
+                        default_out, make_config, run_command, start_command, table_header,
+                        table_line, train_cells, usage_exit)
 from jaxmvd.config import Config
-from jaxmvd.distributed import DistributedError
 
 
 def build_parser():
@@ -53,23 +51,15 @@ def main(argv=None) -> int:
     except UsageError as err:
         return usage_exit(prog, err)
 
-    try:
-        main_process = join_processes(args, prog)
-    except DistributedError as err:
-        return distributed_exit(prog, err)
-    try:
-        with terminate_as_interrupt():
-            results = train_cells(cfgs, args.seed, args.chunk_epochs)
-            if main_process:
-                from jaxmvd.output import atomic_folder, write_run
-                with atomic_folder(out) as tmp:
-                    write_run(tmp, results, seed=args.seed,
-                              command=prog.split() + list(sys.argv[1:] if argv is None else argv))
-    except KeyboardInterrupt as err:
-        return interrupted_exit(prog, err)
-    finally:
-        leave_processes()
+    def write(folder, results):
+        from jaxmvd.output import write_run
+        write_run(folder, results, seed=args.seed,
+                  command=prog.split() + list(sys.argv[1:] if argv is None else argv))
 
+    status, results, main_process = run_command(
+        args, prog, out, lambda: train_cells(cfgs, args.seed, args.chunk_epochs), write)
+    if status is not None:
+        return status
     if main_process:
         print(table_header(results[0].summary()["last_epochs"]))
         for r in results:

@@ -32,10 +32,8 @@ import types
 
 from jaxmvd import sweeps as _sweeps
 from jaxmvd.cli import (UsageError, check_args, check_out, check_sweep_config, command_parser,
-                        default_out, distributed_exit, interrupted_exit, join_processes,
-                        leave_processes, start_command, sweep_config, sweep_table,
-                        terminate_as_interrupt, train_sweep, usage_exit)
-from jaxmvd.distributed import DistributedError
+                        default_out, run_command, start_command, sweep_config, sweep_table,
+                        train_sweep, usage_exit)
 
 
 def build_parser():
@@ -60,22 +58,14 @@ def main(argv=None) -> int:
     except UsageError as err:
         return usage_exit(prog, err)
 
-    try:
-        main_process = join_processes(args, prog)
-    except DistributedError as err:
-        return distributed_exit(prog, err)
-    try:
-        with terminate_as_interrupt():
-            result = train_sweep(cfg, axes, args.seed, args.chunk_epochs)
-            if main_process:
-                from jaxmvd.output import atomic_folder, write_sweep
-                with atomic_folder(out) as tmp:
-                    write_sweep(tmp, result, seed=args.seed, preset=args.preset, command=command)
-    except KeyboardInterrupt as err:
-        return interrupted_exit(prog, err)
-    finally:
-        leave_processes()
+    def write(folder, result):
+        from jaxmvd.output import write_sweep
+        write_sweep(folder, result, seed=args.seed, preset=args.preset, command=command)
 
+    status, result, main_process = run_command(
+        args, prog, out, lambda: train_sweep(cfg, axes, args.seed, args.chunk_epochs), write)
+    if status is not None:
+        return status
     if main_process:
         for line in sweep_table(result):
             print(line)
