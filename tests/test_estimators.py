@@ -45,9 +45,10 @@ def draws(kind, f, mu, sigma, seed=0, n=N, baseline=0.0):
     return out
 
 
-def assert_unbiased(x, truth, what):
+def assert_unbiased(x, truth, what, variance=None):
+    """|mean - truth| <= Z se; se from the known variance where one is given, else the sample's."""
     mean = x.mean()
-    se = x.std(ddof=1) / math.sqrt(len(x))
+    se = math.sqrt((x.var(ddof=1) if variance is None else variance) / len(x))
     # A float32 floor: the estimate of an exactly-known constant (se = 0) still rounds.
     tol = Z * se + 1e-5 * (1.0 + abs(truth))
     assert abs(mean - truth) <= tol, f"{what}: mean {mean:.6g} vs exact {truth:.6g} (se {se:.3g})"

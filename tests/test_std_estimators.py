@@ -27,9 +27,9 @@ from scipy import stats as scipy_stats
 
 from jaxmvd import ESTIMATORS, gaussian_mean_grad, gaussian_std_grad
 from jaxmvd import estimators as est
+from tests.test_estimators import Z, assert_unbiased as check_mean  # one z-bound for both files
 
 N = 200_000
-Z = 4.5
 
 MEAN_TRUTHS = {
     "linear": (lambda a: a, lambda mu, s: 0.0),
@@ -59,13 +59,6 @@ def sample(estimate, mu, sigma, seed, n=N, cache_key=None, baseline=0.0):
 def std_draws(kind, f, mu, sigma, seed=0, n=N, baseline=0.0):
     return sample(lambda m, s, k, b: gaussian_std_grad(kind, f, m, s, k, baseline=b),
                   mu, sigma, seed, n, cache_key=(kind, f), baseline=baseline)
-
-
-def check_mean(x, truth, what, variance=None):
-    """|mean - truth| <= Z se, se from the known variance where there is one."""
-    v = x.var(ddof=1) if variance is None else variance
-    tol = Z * math.sqrt(v / len(x)) + 1e-5 * (1.0 + abs(truth))  # float32 floor
-    assert abs(x.mean() - truth) <= tol, f"{what}: mean {x.mean():.6g} vs {truth:.6g} (tol {tol:.3g})"
 
 
 def check_variance(x, variance, what):
