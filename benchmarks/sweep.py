@@ -45,8 +45,8 @@ LRS = (3e-5, 1e-4, 3e-4, 1e-3, 3e-3)
 def parse(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--epochs", type=int, default=500, help="epochs of the sweep section (500)")
-    p.add_argument("--repeats", type=int, default=2,
-                   help="alternating repeats of the sweep and scaling sections; medians (2)")
+    p.add_argument("--repeats", type=int, default=3,
+                   help="alternating repeats of the sweep and scaling sections; medians (3)")
     p.add_argument("--runs", default="30,300,1000,3000", help="runs of the scaling section")
     p.add_argument("--scaling-epochs", type=int, default=20, help="epochs per scaling point (20)")
     p.add_argument("--group-lanes", default="", help="group sizes to compare, e.g. 16,32,64")
@@ -80,29 +80,36 @@ def bench_sweep(args, log):
         jaxmvd.clear_compile_cache()
         t0 = time.perf_counter()
         g = sweep(cfg, key, actor_lr=list(LRS))
-        return time.perf_counter() - t0, g.timings["compile_seconds"]
+        return time.perf_counter() - t0, g.timings["compile_seconds"], g.timings["run_seconds"]
 
     def run_loop(recompile):
         jaxmvd.clear_compile_cache()
-        t0, compile_s = time.perf_counter(), 0.0
+        t0, compile_s, run_s = time.perf_counter(), 0.0, 0.0
         for lr in LRS:
             if recompile:
                 jaxmvd.clear_compile_cache()
-            compile_s += train(cfg.replace(actor_lr=lr), key).timings["compile_seconds"]
-        return time.perf_counter() - t0, compile_s
+            t = train(cfg.replace(actor_lr=lr), key).timings
+            compile_s, run_s = compile_s + t["compile_seconds"], run_s + t["run_seconds"]
+        return time.perf_counter() - t0, compile_s, run_s
 
     kinds = dict(sweep=run_sweep, loop_recompiling=lambda: run_loop(True),
                  loop_cached=lambda: run_loop(False))
-    out = {k: dict(wall=[], compile=[]) for k in kinds}
+    out = {k: dict(wall=[], compile=[], run=[]) for k in kinds}
     for rep in range(args.repeats):
         for name, fn in kinds.items():
-            wall, comp = fn()
+            wall, comp, run = fn()
             out[name]["wall"].append(wall)
             out[name]["compile"].append(comp)
+            out[name]["run"].append(run)
             log(f"sweep section, repeat {rep + 1}: {name}: {wall:.1f} s wall "
-                f"({comp:.1f} s compiling)")
-    med = {k: dict(wall_s=median(v["wall"]), compile_s=median(v["compile"]), walls=v["wall"])
-           for k, v in out.items()}
+                f"({comp:.1f} s compiling, {run:.1f} s training)")
+    med = {k: dict(wall_s=median(v["wall"]), compile_s=median(v["compile"]),
+                   run_s=median(v["run"]), walls=v["wall"]) for k, v in out.items()}
+    # The least a sweep can take against the recompiling loop if it compiles once (as long as
+    # one train compile, C) and trains at train's cost per run (the loop's training, T):
+    # (C + T) / (points C + T). Below it only by compiling or training faster than train does.
+    c, t = med["loop_cached"]["compile_s"], med["loop_cached"]["run_s"]
+    med["ratio_floor_recompiling"] = (c + t) / (len(LRS) * c + t)
     med["ratio_sweep_to_loop_recompiling"] = med["sweep"]["wall_s"] / med[
         "loop_recompiling"]["wall_s"]
     med["ratio_sweep_to_loop_cached"] = med["sweep"]["wall_s"] / med["loop_cached"]["wall_s"]
@@ -224,14 +231,22 @@ def markdown(res) -> str:
         c = s["config"]
         lines += [f"## {c['points']}-point actor_lr sweep, Pendulum MVD paper cell "
                   f"({c['points']} x {c['runs_per_point']} runs x {c['epochs']} epochs)", "",
-                  "| how | wall s (incl. compile) | of which compiling |", "|---|---|---|"]
+                  f"Medians of {len(s['sweep']['walls'])} alternating repeats.", "",
+                  "| how | wall s (incl. compile) | of which compiling | of which training |",
+                  "|---|---|---|---|"]
         for name, label in (("sweep", "`jaxmvd.sweep`, one computation"),
                             ("loop_recompiling", "loop of `train`, every call compiling"),
                             ("loop_cached", "loop of `train`, first call compiling")):
-            lines.append(f"| {label} | {s[name]['wall_s']:.1f} | {s[name]['compile_s']:.1f} |")
+            lines.append(f"| {label} | {s[name]['wall_s']:.1f} | {s[name]['compile_s']:.1f} | "
+                         f"{s[name].get('run_s', float('nan')):.1f} |")
         lines += ["", f"sweep / loop recompiling: {s['ratio_sweep_to_loop_recompiling']:.2f} "
                   f"(target <= 0.6); sweep / loop cached: {s['ratio_sweep_to_loop_cached']:.2f} "
                   "(target <= 1).", ""]
+        if "ratio_floor_recompiling" in s:
+            lines += [f"The least any sweep that compiles once (one `train` compile, C) and "
+                      f"trains at `train`'s cost per run (T) can take against the recompiling "
+                      f"loop is (C + T) / ({c['points']} C + T) = "
+                      f"{s['ratio_floor_recompiling']:.2f}, from the cached loop's C and T.", ""]
     if "scaling" in res:
         sc = res["scaling"]
         lines += [f"## ms per run-epoch against runs (Pendulum MVD, paper preset, "
