@@ -1,7 +1,7 @@
 """Sweeps as one computation: `jaxmvd.sweep` against a Python loop of `train`, the cost per
 run-epoch against the number of runs, and the compile time of a second CLI invocation.
 
-    python benchmarks/sweep.py                      # about 8 min on 2 cores
+    python benchmarks/sweep.py                      # about 11 min on 2 cores
     python benchmarks/sweep.py --epochs 100 --repeats 1 --runs 30,300 --skip cli   # a quick look
 
 Sections (each can be skipped with --skip NAME[,NAME...]):
@@ -135,15 +135,16 @@ def bench_scaling(args, log):
 
     grouped, single = trainer.GROUP_LANES, 10**9
     runs = [int(x) for x in args.runs.split(",")]
-    out = {}
-    for n in runs:
-        times = dict(grouped=[], one_vmap=[])
-        for rep in range(args.repeats):
+    # Repeats outermost, so that a slow spell of a shared machine (tens of seconds) falls on
+    # one repeat of every point rather than on every repeat of one point.
+    times = {n: dict(grouped=[], one_vmap=[]) for n in runs}
+    for rep in range(args.repeats):
+        for n in runs:
             for name, g in (("grouped", grouped), ("one_vmap", single)):
-                times[name].append(per_run_epoch(n, args.scaling_epochs, g))
-                log(f"scaling {n} runs, repeat {rep + 1}: {name}: {times[name][-1]:.4f} "
+                times[n][name].append(per_run_epoch(n, args.scaling_epochs, g))
+                log(f"scaling {n} runs, repeat {rep + 1}: {name}: {times[n][name][-1]:.4f} "
                     f"ms per run-epoch")
-        out[n] = {k: median(v) for k, v in times.items()}
+    out = {n: {k: median(v) for k, v in times[n].items()} for n in runs}
     trainer.GROUP_LANES = grouped
     base = out[runs[0]]["grouped"]
     for n in runs:
