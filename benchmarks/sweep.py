@@ -113,6 +113,11 @@ def bench_sweep(args, log):
     med["ratio_sweep_to_loop_recompiling"] = med["sweep"]["wall_s"] / med[
         "loop_recompiling"]["wall_s"]
     med["ratio_sweep_to_loop_cached"] = med["sweep"]["wall_s"] / med["loop_cached"]["wall_s"]
+    # Paired: each repeat's sweep against the same repeat's loop (they run back to back), the
+    # median over repeats; a slow spell of a shared machine then moves one pair, not a median.
+    for loop in ("loop_recompiling", "loop_cached"):
+        med[f"paired_ratio_sweep_to_{loop}"] = median(
+            a / b for a, b in zip(out["sweep"]["wall"], out[loop]["wall"]))
     med["config"] = dict(points=len(LRS), actor_lr=list(LRS), runs_per_point=cfg.num_runs,
                          epochs=cfg.epochs)
     return med
@@ -146,9 +151,10 @@ def bench_scaling(args, log):
                     f"ms per run-epoch")
     out = {n: {k: median(v) for k, v in times[n].items()} for n in runs}
     trainer.GROUP_LANES = grouped
-    base = out[runs[0]]["grouped"]
-    for n in runs:
-        out[n]["grouped_vs_first"] = out[n]["grouped"] / base
+    for n in runs:  # paired: against the first row of the same repeat, median over repeats
+        out[n]["grouped_vs_first"] = median(
+            a / b for a, b in zip(times[n]["grouped"], times[runs[0]]["grouped"]))
+        out[n]["repeats"] = times[n]
     return dict(group_lanes=grouped, epochs=args.scaling_epochs, points=out)
 
 
@@ -242,7 +248,14 @@ def markdown(res) -> str:
                          f"{s[name].get('run_s', float('nan')):.1f} |")
         lines += ["", f"sweep / loop recompiling: {s['ratio_sweep_to_loop_recompiling']:.2f} "
                   f"(target <= 0.6); sweep / loop cached: {s['ratio_sweep_to_loop_cached']:.2f} "
-                  "(target <= 1).", ""]
+                  "(target <= 1)."]
+        if "paired_ratio_sweep_to_loop_cached" in s:
+            lines += [f"Paired (each repeat's sweep over the same repeat's loop, median): "
+                      f"{s['paired_ratio_sweep_to_loop_recompiling']:.2f} and "
+                      f"{s['paired_ratio_sweep_to_loop_cached']:.2f}. Every repeat (wall s): "
+                      + "; ".join(f"{n} " + ", ".join(f"{w:.1f}" for w in s[n]["walls"])
+                                  for n in ("sweep", "loop_recompiling", "loop_cached")) + "."]
+        lines += [""]
         if "ratio_floor_recompiling" in s:
             lines += [f"The least any sweep that compiles once (one `train` compile, C) and "
                       f"trains at `train`'s cost per run (T) can take against the recompiling "
@@ -252,6 +265,8 @@ def markdown(res) -> str:
         sc = res["scaling"]
         lines += [f"## ms per run-epoch against runs (Pendulum MVD, paper preset, "
                   f"{sc['epochs']} epochs)", "",
+                  "Medians over repeats; the last column is paired: each repeat's grouped figure "
+                  "over the same repeat's first row, median over repeats.", "",
                   f"| runs | groups of <= {sc['group_lanes']} lanes | one vmap per device "
                   "(before) | grouped / first row |", "|---|---|---|---|"]
         for n, p in sc["points"].items():

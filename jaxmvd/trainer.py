@@ -3,8 +3,9 @@
 Policy pi(a|s) = N(mu = theta . phi(s), sigma^2), critic V(s) = eta . phi(s), phi the RBF
 features (`jaxmvd.features`). `train(cfg, key)` is one jitted computation: every run (seed x
 repeat) is a `vmap` lane and the lanes are sharded over the devices, each device's share in
-groups of at most GROUP_LANES lanes one after the other (a `lax.map`), so that a group's
-weights stay in the CPU's cache; epochs are a `lax.scan`;
+groups of at most GROUP_LANES lanes (and, in a sweep, of one point's share of a device) one after
+the other (a `lax.map`), so that a group's weights stay in the CPU's cache; epochs are a
+`lax.scan`;
 an episode is a `lax.while_loop` over blocks of BLOCK steps (a `lax.scan` each), which stops
 once every lane's episode has terminated; the executed action and the MVD's branch actions (+
 and - for the mean, and M and N for a learned std) are one vmapped `env.step` from the same state
@@ -523,6 +524,17 @@ def clear_compile_cache() -> None:
     _COMPILED.clear()
 
 
+def _group_lanes(point_runs: int, num_devices: int) -> int:
+    """The most lanes of a group: GROUP_LANES, or one point's share of a device where that is
+    fewer (point_runs: cfg.num_runs, the lanes of one `train` call). A sweep's group is then the
+    program `train` compiles for one of its points, so the sweep compiles as long as one `train`
+    call does, at every size. Measured on 2 cores, Pendulum MVD paper preset, 5 points x 30 runs
+    (interleaved repeats, medians): groups of 15 lanes (train's) compile in 2.4 s and run at
+    0.241 ms per run-epoch, groups of 25 compile in 3.3 s and run at 0.231: larger groups pay
+    their longer compile (0.9 s) back only beyond about 90 000 run-epochs (0.01 ms each)."""
+    return max(1, min(GROUP_LANES, -(-point_runs // num_devices)))
+
+
 def _layout(n: int, num_devices: int, group_lanes: int = GROUP_LANES):
     """(padded lanes, groups per device): each device gets the same number of lanes, split into
     `groups` equal groups of at most group_lanes (one group, unpadded, when they fit)."""
@@ -612,16 +624,18 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
     """Run every lane of one program: the executor behind `train` and `sweep`.
 
     keys: (N,) run keys, one per lane. lane_values: Config leaf name -> (N,) values, one per lane
-    (a sweep's points); the other leaves are cfg's. Returns (outs, theta, eta, timings): outs
-    maps each of `_Run.epoch`'s output names to an (N, epochs) NumPy array, theta and eta are
-    the final weights (N, *rbf.shape).
+    (a sweep's points, cfg.num_runs lanes each); the other leaves are cfg's. group_lanes: the
+    most lanes of a group (default `_group_lanes(cfg.num_runs, devices)`). Returns (outs, theta,
+    eta, timings): outs maps each of `_Run.epoch`'s output names to an (N, epochs) NumPy array,
+    theta and eta are the final weights (N, *rbf.shape).
     """
     lane_values = {k: _canonical(k, v) for k, v in (lane_values or {}).items()}
     n = keys.shape[0]
     chunk = min(cfg.epochs if chunk is None else int(chunk), cfg.epochs)
     devices = tuple(jax.devices() if devices is None else devices)
     mesh = Mesh(np.array(devices), ("runs",))
-    n_pad, groups = _layout(n, len(devices), group_lanes or GROUP_LANES)
+    n_pad, groups = _layout(n, len(devices),
+                            group_lanes or _group_lanes(cfg.num_runs, len(devices)))
     rbf = runner.rbf(cfg)
     if n_pad > n:  # padding lanes: more keys from the same root, the last lane's values
         keys = jnp.concatenate([keys, jax.random.split(keys[-1], n_pad - n)])

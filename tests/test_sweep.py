@@ -265,3 +265,25 @@ def test_persistent_compilation_cache_is_written_then_read(tmp_path):
     assert any(name.startswith("jit_grouped_chunk") for name in entries), entries
     run()  # every executable is found: nothing new is written
     assert sorted(p.name for p in (tmp_path / "cache").iterdir()) == entries
+
+
+def test_a_sweeps_groups_are_trains_program_for_one_point(monkeypatch):
+    """Each group of a sweep's lanes holds one point's share of a device, the lanes a `train`
+    call of that point gives each device, so the sweep compiles train's per-group program."""
+    seen = []
+    layout = trainer._layout
+
+    def spy(n, num_devices, group_lanes=trainer.GROUP_LANES):
+        seen.append((n, num_devices, group_lanes))
+        return layout(n, num_devices, group_lanes)
+
+    monkeypatch.setattr(trainer, "_layout", spy)
+    devices = jax.devices()[:1]
+    cfg = TINY.replace(num_seeds=3)            # 3 runs a point: one group of 3 lanes in train
+    train(cfg, jax.random.key(0), devices=devices)
+    sweep(cfg, jax.random.key(0), devices=devices, actor_lr=[1e-3, 3e-3, 1e-2, 3e-2])
+    assert seen == [(3, 1, 3), (12, 1, 3)]
+    assert layout(12, 1, 3) == (12, 4)         # 4 groups of 3: one point each
+    # Large points keep groups of at most GROUP_LANES.
+    assert trainer._group_lanes(3000, 2) == trainer.GROUP_LANES
+    assert trainer._group_lanes(30, 2) == 15
