@@ -535,6 +535,18 @@ def _group_lanes(point_runs: int, num_devices: int) -> int:
     return max(1, min(GROUP_LANES, -(-point_runs // num_devices)))
 
 
+def _lane_layout(n: int, point_runs: int, num_devices: int, group_lanes: Optional[int] = None):
+    """(padded lanes, groups per device) of n lanes, points of point_runs lanes each: groups of
+    one point's share of a device (`_group_lanes`) where that pads no more lanes than groups of
+    at most GROUP_LANES do, else the latter (e.g. 2 points x 3 runs on 2 devices: 6 lanes in one
+    group a device, not 8 in two). group_lanes: force groups of at most that many."""
+    if group_lanes:
+        return _layout(n, num_devices, group_lanes)
+    plain = _layout(n, num_devices, GROUP_LANES)
+    shaped = _layout(n, num_devices, _group_lanes(point_runs, num_devices))
+    return shaped if shaped[0] <= plain[0] else plain
+
+
 def _layout(n: int, num_devices: int, group_lanes: int = GROUP_LANES):
     """(padded lanes, groups per device): each device gets the same number of lanes, split into
     `groups` equal groups of at most group_lanes (one group, unpadded, when they fit)."""
@@ -625,7 +637,7 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
 
     keys: (N,) run keys, one per lane. lane_values: Config leaf name -> (N,) values, one per lane
     (a sweep's points, cfg.num_runs lanes each); the other leaves are cfg's. group_lanes: the
-    most lanes of a group (default `_group_lanes(cfg.num_runs, devices)`). Returns (outs, theta,
+    most lanes of a group (default: `_lane_layout`'s choice). Returns (outs, theta,
     eta, timings): outs maps each of `_Run.epoch`'s output names to an (N, epochs) NumPy array,
     theta and eta are the final weights (N, *rbf.shape).
     """
@@ -634,8 +646,7 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
     chunk = min(cfg.epochs if chunk is None else int(chunk), cfg.epochs)
     devices = tuple(jax.devices() if devices is None else devices)
     mesh = Mesh(np.array(devices), ("runs",))
-    n_pad, groups = _layout(n, len(devices),
-                            group_lanes or _group_lanes(cfg.num_runs, len(devices)))
+    n_pad, groups = _lane_layout(n, cfg.num_runs, len(devices), group_lanes)
     rbf = runner.rbf(cfg)
     if n_pad > n:  # padding lanes: more keys from the same root, the last lane's values
         keys = jnp.concatenate([keys, jax.random.split(keys[-1], n_pad - n)])

@@ -269,21 +269,25 @@ def test_persistent_compilation_cache_is_written_then_read(tmp_path):
 
 def test_a_sweeps_groups_are_trains_program_for_one_point(monkeypatch):
     """Each group of a sweep's lanes holds one point's share of a device, the lanes a `train`
-    call of that point gives each device, so the sweep compiles train's per-group program."""
+    call of that point gives each device, so the sweep compiles train's per-group program;
+    unless that would pad more lanes than groups of at most GROUP_LANES."""
     seen = []
-    layout = trainer._layout
+    layout = trainer._lane_layout
 
-    def spy(n, num_devices, group_lanes=trainer.GROUP_LANES):
-        seen.append((n, num_devices, group_lanes))
-        return layout(n, num_devices, group_lanes)
+    def spy(*args):
+        seen.append(layout(*args))
+        return seen[-1]
 
-    monkeypatch.setattr(trainer, "_layout", spy)
+    monkeypatch.setattr(trainer, "_lane_layout", spy)
     devices = jax.devices()[:1]
     cfg = TINY.replace(num_seeds=3)            # 3 runs a point: one group of 3 lanes in train
     train(cfg, jax.random.key(0), devices=devices)
     sweep(cfg, jax.random.key(0), devices=devices, actor_lr=[1e-3, 3e-3, 1e-2, 3e-2])
-    assert seen == [(3, 1, 3), (12, 1, 3)]
-    assert layout(12, 1, 3) == (12, 4)         # 4 groups of 3: one point each
-    # Large points keep groups of at most GROUP_LANES.
+    assert seen == [(3, 1), (12, 4)]           # the sweep: 4 groups of 3 lanes, one point each
+    # The paper's 5 x 30 runs on 2 devices: 5 groups of 15 a device, train's 15.
+    assert layout(150, 30, 2) == (150, 5) and layout(30, 30, 2) == (30, 1)
+    # Where train's share would pad more (3 runs on 2 devices: 2 a device), the plain groups.
+    assert layout(6, 3, 2) == (6, 1)
+    # Large points keep groups of at most GROUP_LANES, as train does.
+    assert layout(6000, 3000, 2) == trainer._layout(6000, 2, trainer.GROUP_LANES) == (6016, 94)
     assert trainer._group_lanes(3000, 2) == trainer.GROUP_LANES
-    assert trainer._group_lanes(30, 2) == 15
