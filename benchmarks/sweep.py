@@ -245,22 +245,19 @@ def markdown(res) -> str:
                             ("loop_recompiling", "loop of `train`, every call compiling"),
                             ("loop_cached", "loop of `train`, first call compiling")):
             lines.append(f"| {label} | {s[name]['wall_s']:.1f} | {s[name]['compile_s']:.1f} | "
-                         f"{s[name].get('run_s', float('nan')):.1f} |")
+                         f"{s[name]['run_s']:.1f} |")
         lines += ["", f"sweep / loop recompiling: {s['ratio_sweep_to_loop_recompiling']:.2f} "
                   f"(target <= 0.6); sweep / loop cached: {s['ratio_sweep_to_loop_cached']:.2f} "
-                  "(target <= 1)."]
-        if "paired_ratio_sweep_to_loop_cached" in s:
-            lines += [f"Paired (each repeat's sweep over the same repeat's loop, median): "
-                      f"{s['paired_ratio_sweep_to_loop_recompiling']:.2f} and "
-                      f"{s['paired_ratio_sweep_to_loop_cached']:.2f}. Every repeat (wall s): "
-                      + "; ".join(f"{n} " + ", ".join(f"{w:.1f}" for w in s[n]["walls"])
-                                  for n in ("sweep", "loop_recompiling", "loop_cached")) + "."]
-        lines += [""]
-        if "ratio_floor_recompiling" in s:
-            lines += [f"The least any sweep that compiles once (one `train` compile, C) and "
-                      f"trains at `train`'s cost per run (T) can take against the recompiling "
-                      f"loop is (C + T) / ({c['points']} C + T) = "
-                      f"{s['ratio_floor_recompiling']:.2f}, from the cached loop's C and T.", ""]
+                  "(target <= 1).",
+                  f"Paired (each repeat's sweep over the same repeat's loop, median): "
+                  f"{s['paired_ratio_sweep_to_loop_recompiling']:.2f} and "
+                  f"{s['paired_ratio_sweep_to_loop_cached']:.2f}. Every repeat (wall s): "
+                  + "; ".join(f"{n} " + ", ".join(f"{w:.1f}" for w in s[n]["walls"])
+                              for n in ("sweep", "loop_recompiling", "loop_cached")) + ".", "",
+                  f"The least any sweep that compiles once (one `train` compile, C) and "
+                  f"trains at `train`'s cost per run (T) can take against the recompiling "
+                  f"loop is (C + T) / ({c['points']} C + T) = "
+                  f"{s['ratio_floor_recompiling']:.2f}, from the cached loop's C and T.", ""]
     if "scaling" in res:
         sc = res["scaling"]
         lines += [f"## ms per run-epoch against runs (Pendulum MVD, paper preset, "
