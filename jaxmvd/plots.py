@@ -121,11 +121,46 @@ def _save(fig, path) -> None:
     plt.close(fig)
 
 
-def plot_returns(results: Sequence, path, *, window: int = ROLLING_WINDOW, title=None) -> None:
-    """Figures 1 and 3: the mean training return per epoch, its 95% CI band and the rolling mean.
+def smoothing_window(epochs: int) -> int:
+    """The centred average drawn over the per-epoch mean: 5 epochs for the paper's 500, 3 for
+    200 to 399, none (1) below 200; always odd, so that it does not shift the curve."""
+    return max(1, 2 * (int(epochs) // 200) + 1)
+
+
+def centred_mean(x: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving average over `window` (odd) epochs, NaNs skipped; near the ends the window
+    shrinks symmetrically (epoch 1 is itself), so the curve never lags or leads."""
+    x = np.asarray(x, np.float64)
+    n, h = len(x), max(int(window), 1) // 2
+    if h == 0 or n == 0:
+        return x.copy()
+    finite = np.isfinite(x)
+    sums = np.concatenate([[0.0], np.cumsum(np.where(finite, x, 0.0))])
+    counts = np.concatenate([[0], np.cumsum(finite)])
+    i = np.arange(n)
+    half = np.minimum(h, np.minimum(i, n - 1 - i))
+    lo, hi = i - half, i + half + 1
+    k = counts[hi] - counts[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(k > 0, (sums[hi] - sums[lo]) / np.maximum(k, 1), np.nan)
+    return np.where(finite, out, np.nan)   # an epoch with no value stays a gap
+
+
+def _band(ax, epochs, lo, hi, color, alpha=0.15, edge_alpha=0.75):
+    """A 95% band: a light fill with an outline in the colour, so that where two estimators'
+    bands overlap both edges stay visible (not one blended colour)."""
+    from matplotlib.colors import to_rgba
+    ax.fill_between(epochs, lo, hi, facecolor=to_rgba(color, alpha),
+                    edgecolor=to_rgba(color, edge_alpha), linewidth=0.6)
+
+
+def plot_returns(results: Sequence, path, *, window=None, title=None) -> None:
+    """Figures 1 and 3: the mean training return over runs per epoch and its 95% CI band.
 
     results: `Result`s of one environment (one per estimator), drawn in the same axes. Where a
     Result learns sigma, a second panel beside it shows sigma per epoch (`plot_sigma`).
+    window: the centred average drawn over the per-epoch mean and band (default
+    `smoothing_window(epochs)`: 5 epochs for 500; 1 = none), said in the legend.
     """
     if any(learns_sigma(r) for r in results):
         fig, (ax, ax_sigma) = plt.subplots(1, 2, figsize=(2 * FIGSIZE[0], FIGSIZE[1]))
@@ -136,21 +171,22 @@ def plot_returns(results: Sequence, path, *, window: int = ROLLING_WINDOW, title
     _save(fig, path)
 
 
-def draw_returns(results: Sequence, ax, *, window: int = ROLLING_WINDOW, title=None) -> None:
-    """The returns panel of `plot_returns`, into the axes `ax`."""
-    means, halves = [], []
+def draw_returns(results: Sequence, ax, *, window=None, title=None) -> None:
+    """The returns panel of `plot_returns`, into the axes `ax`: per epoch, the mean over the CI
+    units (each seed's repeats averaged, diverged runs left out) and its 95% band, both under a
+    short centred average (`window` epochs, default `smoothing_window`), which does not lag."""
+    means, halves, w = [], [], window
     for i, res in enumerate(results):
         kind = res.config.cell_name
         color = _color(kind, i)
         mean, half = mean_ci_per_epoch(res.returns, res.diverged_epoch < 0)
-        means.append(mean), halves.append(half)
+        w = smoothing_window(len(mean)) if window is None else max(1, int(window))
+        mean_s, lo, hi = (centred_mean(v, w) for v in (mean, mean - half, mean + half))
+        means.append(mean_s), halves.append((hi - lo) / 2)
         epochs = np.arange(1, len(mean) + 1)
-        w = min(window, len(mean))
-        ax.fill_between(epochs, mean - half, mean + half, color=color, alpha=0.2, linewidth=0,
-                        label=f"{result_label(res)}: mean ± 95% CI")
-        ax.plot(epochs, mean, color=color, alpha=0.45, linewidth=0.8, linestyle=_style(res))
-        ax.plot(epochs, rolling_mean(mean, w), color=color, linewidth=2.0, linestyle=_style(res),
-                label=f"{result_label(res)}: rolling mean ({w} epochs)")
+        _band(ax, epochs, lo, hi, color)
+        ax.plot(epochs, mean_s, color=color, linewidth=1.8, linestyle=_style(res),
+                label=result_label(res))
     cfg = results[0].config
     ax.set_ylim(_limits(means, halves))
     ax.set_title(title or f"{env_label(cfg.env)}: training return\n{runs_text(cfg)}",
@@ -158,25 +194,41 @@ def draw_returns(results: Sequence, ax, *, window: int = ROLLING_WINDOW, title=N
     ax.set_xlabel("epoch (training episode)")
     ax.set_ylabel("episode return")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize="small", loc="best")
+    smooth = f", centred {w}-epoch average" if w and w > 1 else ""
+    ax.legend(fontsize="small", loc="best", title_fontsize="x-small",
+              title=f"line: mean over runs per epoch{smooth}\nband: its 95% CI over seeds")
 
 
 def draw_sigma(results: Sequence, ax, *, title=None) -> None:
     """The policy's std at the start of each epoch (mean ± 95% CI over the CI units), one line per
-    Result: learned, or the schedule's."""
-    means, halves = [], []
+    Result that learns it; Results on the same schedule share one line (their sigma is the
+    same), labelled with all their estimators."""
+    means, halves, schedules = [], [], []   # schedules: [mean, schedule name, [labels]]
     for i, res in enumerate(results):
         kind = res.config.cell_name
         color = _color(kind, i)
         if res.sigma is None:
             continue
         mean, half = mean_ci_per_epoch(res.sigma, res.diverged_epoch < 0)
+        if not learns_sigma(res):
+            name = res.config.sigma_schedule
+            same = next((s for s in schedules if s[1] == name and s[0].shape == mean.shape
+                         and np.allclose(s[0], mean, equal_nan=True)), None)
+            if same is None:
+                schedules.append([mean, name, [estimator_label(kind)]])
+                means.append(mean), halves.append(np.zeros_like(mean))
+            else:
+                same[2].append(estimator_label(kind))
+            continue
         means.append(mean), halves.append(half)
         epochs = np.arange(1, len(mean) + 1)
-        how = "learned" if learns_sigma(res) else res.config.sigma_schedule + " schedule"
-        ax.fill_between(epochs, mean - half, mean + half, color=color, alpha=0.2, linewidth=0)
+        _band(ax, epochs, mean - half, mean + half, color)
         ax.plot(epochs, mean, color=color, linewidth=1.5, linestyle=_style(res),
-                label=f"{estimator_label(kind)} ({how}): mean ± 95% CI")
+                label=f"{estimator_label(kind)} (learned): mean ± 95% CI")
+    for j, (mean, name, labels) in enumerate(schedules):
+        epochs = np.arange(1, len(mean) + 1)
+        ax.plot(epochs, mean, color="black" if j == 0 else f"C{7 + j}", linewidth=1.5,
+                label=f"{name} schedule ({', '.join(labels)})")
     cfg = results[0].config
     ax.axhline(cfg.sigma_final, color="black", linewidth=0.8, linestyle=":",
                label=f"sigma_final = {cfg.sigma_final:g} (the learned sigma's floor)")
@@ -196,7 +248,9 @@ def plot_grad_variance(results: Sequence, path, *, title=None, labels=None) -> N
 
     The line is the geometric mean over the CI units, the band its 95% CI (both in log10).
     labels: one legend label per result (default: the estimator's); a result whose config has
-    probe "mixed" is drawn dashed, so both probes of one estimator can share the axis.
+    probe "mixed" is drawn dashed, so both probes of one estimator can share the axis. The
+    axis' range comes from the bulk of each line (`bulk_log_limits`); the legend, below the
+    axes, says which epochs fall outside it.
     """
     fig, ax = plt.subplots(figsize=FIGSIZE)
     draw_log_variance(results, ax, "grad_variance", title=title, labels=labels)
@@ -210,12 +264,62 @@ def plot_sigma_grad_variance(results: Sequence, path, *, title=None) -> None:
     _save(fig, path)
 
 
+BULK_PERCENTILES = (1.0, 99.0)   # each line's values that set a log axis' range
+BULK_PAD = 0.3                   # decades of margin around them
+
+
+def bulk_log_limits(log_means, log_halves=()):
+    """(lo, hi) in log10 from the bulk of each line: its 1st to 99th percentile over epochs, with
+    a margin of BULK_PAD decades (or 1.5 typical band half-widths). A few extreme epochs (MVD's
+    first ones, when theta is still near 0) then do not stretch the axis by decades."""
+    los, his = [], []
+    for m in log_means:
+        m = np.asarray(m, float)
+        m = m[np.isfinite(m)]
+        if m.size:
+            lo, hi = np.percentile(m, BULK_PERCENTILES)
+            los.append(lo), his.append(hi)
+    if not los:
+        return None
+    bands = np.concatenate([np.ravel(h) for h in log_halves]) if len(log_halves) else \
+        np.array([])
+    bands = bands[np.isfinite(bands)]
+    pad = max(BULK_PAD, 1.5 * float(np.median(bands)) if bands.size else 0.0)
+    return min(los) - pad, max(his) + pad
+
+
+def _epoch_ranges(epochs: np.ndarray, most: int = 3) -> str:
+    """[1, 2, 3, 7, 9, 10] -> 'epochs 1-3, 7, 9-10' (at most `most` ranges, then '...')."""
+    runs, start = [], None
+    for i, e in enumerate(epochs):
+        if start is None:
+            start = e
+        if i + 1 == len(epochs) or epochs[i + 1] != e + 1:
+            runs.append(f"{start}" if start == e else f"{start}-{e}")
+            start = None
+    text = ", ".join(runs[:most]) + (", ..." if len(runs) > most else "")
+    return f"epoch{'s' * (len(epochs) > 1)} {text}"
+
+
+def clipped_text(labels, log_means, limits) -> str:
+    """Which epochs of each line lie outside the axis' range (lo, hi), in words; '' if none."""
+    parts = []
+    for label, m in zip(labels, log_means):
+        m = np.asarray(m, float)
+        for side, mask in (("below", m < limits[0]), ("above", m > limits[1])):
+            where = np.flatnonzero(mask & np.isfinite(m)) + 1
+            if where.size:
+                parts.append(f"{label}: {_epoch_ranges(where)} {side}")
+    return "; ".join(parts)
+
+
 def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, title=None,
                       labels=None) -> None:
     """The variance per epoch of `attr` ("grad_variance": dJ/dmu, "sigma_grad_variance":
     dJ/dsigma) on a log axis into `ax`; Results without it are skipped. labels: as for
-    `plot_grad_variance`."""
-    means, halves = [], []
+    `plot_grad_variance`. The y range is the lines' bulk (`bulk_log_limits`): the data is all
+    drawn, and the legend's title names the epochs that fall outside the range."""
+    means, halves, names = [], [], []
     for i, res in enumerate(results):
         kind = res.config.cell_name
         color = _color(kind, i)
@@ -228,22 +332,31 @@ def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, tit
         with np.errstate(divide="ignore", invalid="ignore"):
             log_var = np.where(values > 0, np.log10(values), np.nan)
         mean, half = mean_ci_per_epoch(log_var, res.diverged_epoch < 0)
-        means.append(mean), halves.append(half)
+        means.append(mean), halves.append(half), names.append(label)
         epochs = np.arange(1, len(mean) + 1)
-        ax.fill_between(epochs, 10 ** (mean - half), 10 ** (mean + half), color=color,
-                        alpha=0.2, linewidth=0)
-        ax.plot(epochs, 10 ** mean, color=color, linewidth=1.2, linestyle=style,
-                label=f"{label}: geometric mean ± 95% CI")
+        _band(ax, epochs, 10 ** (mean - half), 10 ** (mean + half), color, edge_alpha=0.4)
+        ax.plot(epochs, 10 ** mean, color=color, linewidth=1.2, linestyle=style, label=label)
     cfg = results[0].config
     which = "μ" if attr == "grad_variance" else "σ"
     ax.set_yscale("log")
-    ax.set_ylim(_limits(means, halves, log=True))
+    limits = bulk_log_limits(means, halves)
+    caption = "line: geometric mean over runs per epoch; band: its 95% CI over seeds"
+    if limits is not None:
+        ax.set_ylim(10.0 ** limits[0], 10.0 ** limits[1])
+        clipped = clipped_text(names, means, limits)
+        if clipped:
+            import textwrap
+            caption += "\n" + textwrap.fill(
+                f"y range from the bulk of each line; outside it: {clipped}", 95)
     what = "gradient-estimator variance" if which == "μ" else "variance of the dJ/dσ estimator"
     ax.set_title(title or f"{env_label(cfg.env)}: {what}\n{runs_text(cfg)}", fontsize="medium")
     ax.set_xlabel("epoch (training episode)")
     ax.set_ylabel(f"variance of dJ/d{which} ({cfg.grad_variance_samples} estimates)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize="small", loc="best")
+    # below the axes, so that it covers no curve
+    ax.legend(fontsize="x-small", loc="upper center", bbox_to_anchor=(0.5, -0.16),
+              ncol=2 if len(names) > 1 else 1, title=caption, title_fontsize="x-small",
+              frameon=False)
 
 
 def _log_axis(name: str, values) -> bool:
@@ -271,6 +384,10 @@ def _robust_limits(values, halves):
         lo, hi = min(lo, (v - h)[bands].min()), max(hi, (v + h)[bands].max())
     pad = max(0.05 * (hi - lo), 1e-6 * max(abs(lo), abs(hi), 1.0))
     return lo - pad, hi + pad
+
+
+def _show_tick(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
 
 
 def _dodge(xs, i, count, log, numeric):
@@ -370,7 +487,11 @@ def plot_sensitivity(result, path, *, last: int = 100, title=None) -> None:
                         marked.add("all")
             if log:
                 ax.set_xscale("log")
-            if not numeric:
+            if numeric:   # a tick at each swept value, labelled; no minor labels to collide
+                from matplotlib.ticker import NullFormatter
+                ax.set_xticks(values, [_show_tick(v) for v in values])
+                ax.xaxis.set_minor_formatter(NullFormatter())
+            else:
                 ax.set_xticks(xs, [str(v) for v in values])
             ax.set_xlabel(name)
             ax.set_ylabel(f"reward (last {min(last, result.config.epochs)} epochs) ± 95% CI"
@@ -386,5 +507,6 @@ def plot_sensitivity(result, path, *, last: int = 100, title=None) -> None:
 
 __all__ = ["plot_returns", "plot_grad_variance", "plot_sigma_grad_variance", "plot_sensitivity",
            "draw_returns", "draw_sigma", "draw_log_variance", "learns_sigma", "result_label",
-           "rolling_mean", "mean_ci_per_epoch",
+           "rolling_mean", "centred_mean", "smoothing_window", "mean_ci_per_epoch",
+           "bulk_log_limits", "clipped_text",
            "estimator_label", "env_label", "runs_text", "plural"]
