@@ -26,8 +26,9 @@ import csv
 import dataclasses
 import itertools
 import math
-import re
+import sys
 import time
+import warnings
 from typing import Any, Callable, Optional
 
 import numpy as np
@@ -131,9 +132,10 @@ class SweepResult:
         if rows and metric not in rows[0]:
             raise ValueError(f"metric={metric!r} is not a summary field; fields: "
                              f"{', '.join(k for k, v in rows[0].items() if _is_number(v))}")
-        if by is not None and by not in self.axes:
-            raise ValueError(f"by={by!r} is not an axis of this sweep; axes: "
-                             f"{', '.join(self.axes)}")
+        if by is not None and by not in self.axes and not (rows and by in rows[0]):
+            raise ValueError(f"by={by!r} is neither an axis of this sweep ({', '.join(self.axes)})"
+                             f" nor a summary field; group by an axis or a field such as "
+                             f"estimator or env")
 
         def pick(candidates):
             ok = [r for r in candidates if _is_number(r[metric]) and math.isfinite(r[metric])]
@@ -143,14 +145,24 @@ class SweepResult:
 
         if by is None:
             return pick(rows)
-        return {v: pick([r for r in rows if _same(r[by], v)]) for v in self.axes[by]}
+        if by in self.axes:
+            values = self.axes[by]
+        else:  # a field that is not an axis (constant, e.g. the estimator): its values in order
+            values = []
+            for r in rows:
+                if not any(_same(r[by], v) for v in values):
+                    values.append(r[by])
+        return {v: pick([r for r in rows if _same(r[by], v)]) for v in values}
 
     def to_csv(self, path, last: int = 100) -> None:
         """`summary()` as CSV: one row per point; diverged_runs is written as their count."""
         rows = [{k: (len(v) if k == "diverged_runs" else v) for k, v in row.items()}
                 for row in self.summary(last)]
+        # points may have different fields (a learned sigma's sigma_* only where it is learned):
+        # one header, the union in order of first appearance, empty cells where a point has none
+        fields = list(dict.fromkeys(k for row in rows for k in row))
         with open(path, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+            writer = csv.DictWriter(f, fieldnames=fields, restval="")
             writer.writeheader()
             writer.writerows(rows)
 
@@ -171,10 +183,6 @@ def _same(a, b) -> bool:
 # ----------------------------------------------------------------------------------------------
 # Checks: one-line errors before anything is compiled
 # ----------------------------------------------------------------------------------------------
-def _names_field(message: str, name: str) -> bool:
-    return re.search(rf"(?<![\w-]){re.escape(name)}(?![\w-])", message) is not None
-
-
 def _check_axes(cfg: Config, axes: dict) -> dict:
     """name -> tuple of values, every value allowed; ValueError naming the first bad one."""
     fields = [f.name for f in dataclasses.fields(Config)]
@@ -192,13 +200,6 @@ def _check_axes(cfg: Config, axes: dict) -> dict:
         for i, v in enumerate(values):
             if any(_same(v, w) for w in values[:i]):
                 raise ValueError(f"sweep axis {name} lists the value {v!r} twice")
-            try:
-                cfg.replace(**{name: v}).validate()
-            except ValueError as err:
-                if _names_field(str(err), name) or name in ("env", "estimator"):
-                    raise ValueError(f"sweep axis {name}: {err}") from None
-            except TypeError as err:
-                raise ValueError(f"sweep axis {name}={v!r}: {err}") from None
         out[name] = values
     return out
 
@@ -217,22 +218,70 @@ def _fmt_point(values: dict) -> str:
 # ----------------------------------------------------------------------------------------------
 # sweep(cfg, key, **axes)
 # ----------------------------------------------------------------------------------------------
+def _env_argument(brax_env, axes: dict):
+    """sweep's env=: a brax Env object (as for train), or a list of names, the env axis as
+    always (in its place among the axes); brax_env= is the Env's deprecated old name. Returns
+    (the Env object or None, the axes)."""
+    if brax_env is not None:
+        warnings.warn("sweep(..., brax_env=) is deprecated: pass the Env object as env=, as "
+                      "for train", DeprecationWarning, stacklevel=3)
+    env = axes.get("env")
+    if env is not None and not isinstance(env, (list, tuple, np.ndarray, str, bytes, dict)):
+        if brax_env is not None:
+            raise ValueError("sweep: give the Env object once, as env= (brax_env= is its "
+                             "deprecated old name)")
+        axes = {k: v for k, v in axes.items() if k != "env"}
+        brax_env = env
+    return brax_env, axes
+
+
 def check_sweep(cfg: Config, *, brax_env=None, max_weight_bytes: int = MAX_WEIGHT_BYTES,
-                **axes) -> dict:
+                point_config=None, **axes) -> dict:
     """Every check `sweep` makes before compiling (axes, every point's config and env, memory);
-    returns the axes as name -> tuple. Raises ValueError with one line naming the bad value."""
-    return _plan(cfg, axes, brax_env, max_weight_bytes)[0]
+    returns the axes as name -> tuple. Raises ValueError with one line naming the bad value and
+    the first point that has it."""
+    brax_env, axes = _env_argument(brax_env, axes)
+    return _plan(cfg, axes, brax_env, max_weight_bytes, point_config)[0]
 
 
-def _plan(cfg: Config, axes: dict, brax_env, max_weight_bytes):
+def _static_base(cfg: Config, fixed: dict, point_config=None) -> Config:
+    """The Config of one combination of the static axes' values. A point whose switch_estimator
+    axis value is None has no switch, so its switch_epoch (from another axis or cfg) is dropped:
+    switch_estimator=[None, "mvd"], switch_epoch=[250] is "no switch" and "switch at 250"."""
+    base = point_config(dict(fixed)) if point_config is not None else cfg.replace(**fixed)
+    if "switch_estimator" in fixed and fixed["switch_estimator"] is None:
+        base = base.replace(switch_epoch=None)
+    return base
+
+
+def grid_configs(cfg: Config, point_config=None, **axes) -> list:
+    """[(axis values, Config)] of every point of the grid, in grid order, unchecked: an axis'
+    value wins over cfg's; point_config(static values) -> Config builds a combination of the
+    static axes' values instead of cfg.replace(**values) (the CLI's presets)."""
+    names = list(axes)
+    static = [n for n in names if n in STATIC_FIELDS]
+    out, bases = [], {}
+    for values in itertools.product(*(tuple(axes[n]) for n in names)):
+        point = dict(zip(names, values))
+        fixed = tuple((n, point[n]) for n in static)
+        if fixed not in bases:
+            bases[fixed] = _static_base(cfg, dict(fixed), point_config)
+        out.append((point, bases[fixed].replace(**{n: point[n] for n in names
+                                                    if n not in static})))
+    return out
+
+
+def _plan(cfg: Config, axes: dict, brax_env, max_weight_bytes, point_config=None):
     """(axes, plans, leaf axis names, grid shape): one plan per combination of the static axes'
-    values, (fixed values, its Config, env, batches of leaf points, batch size)."""
+    values, (fixed values, its Config, env, batches of leaf points, batch size). Every point's
+    Config is checked (`trainer.check`), so an axis wins over cfg's own value: only a point
+    that is itself invalid is refused, named in the error."""
     if not isinstance(cfg, Config):
         raise TypeError(f"cfg must be a jaxmvd.Config, got {type(cfg).__name__}")
     if not axes:
         raise ValueError("sweep needs at least one axis, e.g. actor_lr=[1e-4, 3e-4]")
     if brax_env is not None and "env" in axes:
-        raise ValueError("sweep: give either brax_env= or an env axis, not both")
+        raise ValueError("sweep: give either an Env object (env=) or an env axis, not both")
     axes = _check_axes(cfg, axes)
     if isinstance(max_weight_bytes, bool) or not isinstance(max_weight_bytes, (int, np.integer)) \
             or max_weight_bytes < 1:
@@ -240,58 +289,100 @@ def _plan(cfg: Config, axes: dict, brax_env, max_weight_bytes):
     static_names = [n for n in axes if n in STATIC_FIELDS]
     leaf_names = [n for n in axes if n in LEAF_FIELDS]
     grid = tuple(len(v) for v in axes.values())
-    plans = []
+    plans, envs_made = [], {}
     for static_values in itertools.product(*(axes[n] for n in static_names)):
         fixed = dict(zip(static_names, static_values))
-        base = cfg.replace(**fixed)
+        base = _static_base(cfg, fixed, point_config)
         leaf_points = [dict(zip(leaf_names, v))
                        for v in itertools.product(*(axes[n] for n in leaf_names))]
-        env = brax_env
+        env = brax_env if brax_env is not None else envs_made.get(base.env)
         for leaf in leaf_points:
             try:
-                env = check(base.replace(**leaf), env)
-            except ValueError as err:
-                raise ValueError(f"{err} (sweep point {_fmt_point({**fixed, **leaf})})") \
-                    from None
+                env = check(base.replace(**leaf), env, max_weight_bytes)
+            except (ValueError, TypeError) as err:
+                point = f"(sweep point {_fmt_point({**fixed, **leaf})})"
+                if isinstance(err, ValueError):
+                    err.args = (f"{err} {point}",)
+                    raise err from None
+                raise ValueError(f"{err} {point}") from None
+        if brax_env is None:
+            envs_made[base.env] = env
         per_point = _weight_bytes(base, env)
-        if per_point > max_weight_bytes:
-            raise ValueError(
-                f"the weights of {base.num_runs} runs x {per_point // (8 * base.num_runs)} "
-                f"features x 2 (actor, critic) float32 take {per_point / 2**30:.2f} GiB, more "
-                f"than max_weight_bytes={max_weight_bytes / 2**30:.2f} GiB"
-                + (f" (sweep point {_fmt_point(fixed)})" if fixed else ""))
         size = min(len(leaf_points), max(1, max_weight_bytes // per_point))
         batches = [leaf_points[i:i + size] for i in range(0, len(leaf_points), size)]
         plans.append((fixed, base, env, batches, size))
     return axes, plans, leaf_names, grid
 
 
-def sweep(cfg: Config, key, *, brax_env=None, chunk_epochs: Optional[int] = None,
-          callback: Optional[Callable[[dict], Any]] = None, devices=None,
-          max_weight_bytes: int = MAX_WEIGHT_BYTES, **axes) -> SweepResult:
+AUTO = "auto"
+
+
+class TerminalProgress:
+    """sweep's default callback: in a terminal, one progress line at a time on stderr (each
+    replaces the last, at most every `every` seconds), ended by a newline per computation;
+    nothing at all when stderr is not a terminal (a log file, a pipe, a notebook's capture)."""
+
+    def __init__(self, stream=None, every: float = 1.0):
+        self.stream = stream if stream is not None else sys.stderr
+        self.every, self.last, self.width, self.current = every, None, 0, None
+        isatty = getattr(self.stream, "isatty", None)
+        self.enabled = bool(isatty and isatty())
+
+    def __call__(self, info: dict) -> None:
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        done = info["epochs_done"] == info["epochs"]
+        if not done and self.last is not None and now - self.last < self.every \
+                and info["computation"] == self.current:
+            return
+        self.last, self.current = now, info["computation"]
+        text = (f"sweep: computation {info['computation']}/{info['computations']} "
+                f"({info['label']}, {info['points']} point{'s' * (info['points'] != 1)}): "
+                f"epoch {info['epochs_done']}/{info['epochs']}, return "
+                f"{info['mean_return']:.1f}")
+        self.stream.write("\r" + text.ljust(self.width) + ("\n" if done else ""))
+        self.stream.flush()
+        self.width = 0 if done else len(text)
+
+
+def sweep(cfg: Config, key, *, chunk_epochs: Optional[int] = None,
+          callback: Optional[Callable[[dict], Any]] = AUTO, devices=None,
+          max_weight_bytes: int = MAX_WEIGHT_BYTES, point_config=None, brax_env=None,
+          **axes) -> SweepResult:
     """Train every point of the grid `axes` (Config field -> list of values) from cfg.
 
     An axis wins over cfg's own value of its field (sweep(cfg, key, actor_lr=[...]) ignores
-    cfg.actor_lr). Leaf fields are vmapped: all their points are one computation; each
-    combination of static fields' values is one more (compiled in this call, or taken from the
-    process's cache). Every point uses the root `key` (common random numbers): point p's runs
-    are those of `train(cfg.replace(**p), key)`, to float32 rounding.
+    cfg.actor_lr), and every point's Config is checked on its own. Leaf fields are vmapped:
+    all their points are one computation; each combination of static fields' values is one
+    more (compiled in this call, or taken from the process's cache). Every point uses the root
+    `key` (common random numbers): point p's runs are those of `train(cfg.replace(**p), key)`,
+    to float32 rounding.
 
-    brax_env: a brax Env object to train on instead of `envs.make(cfg.env)` (then env cannot
-    be an axis). chunk_epochs, callback, devices: as for `train`; the callback's dict also has
-    computation and computations (1-based index and count), label and points.
+    env: a brax Env object to train on instead of `envs.make(cfg.env)`, as for `train` (then
+    env cannot be an axis); a list of env names, as always, is the env axis. brax_env: the
+    deprecated old name of env= (a DeprecationWarning). chunk_epochs, callback, devices: as
+    for `train`; the callback's dict also has computation and computations (1-based index and
+    count), label and points. The default callback ("auto", `TerminalProgress`) prints one
+    progress line at a time when stderr is a terminal and nothing otherwise; None is silent.
     max_weight_bytes: the weights (actor and critic, float32) one computation may hold. A sweep
     whose points' weights exceed it runs in groups of points that fit, one after another;
     a point whose own weights exceed it is refused before anything compiles.
+    point_config: optional, static values -> Config for each combination of the static axes'
+    values, instead of cfg.replace(**values) (how the CLI applies a preset per env and
+    estimator); leaf axes are then replaced in it.
 
     Raises ValueError with one line, before compiling, for an unknown field, an empty axis, a
-    value listed twice, a value the field does not allow (Config.validate), or a point that
-    does not fit in memory.
+    value listed twice, a point the config does not allow (Config.validate; the first such
+    point is named), or a point that does not fit in memory.
     """
     t_start = time.perf_counter()
+    brax_env, axes = _env_argument(brax_env, axes)
     _check_call(key, chunk_epochs, devices)
-    axes, plans, leaf_names, grid = _plan(cfg, axes, brax_env, max_weight_bytes)
+    axes, plans, leaf_names, grid = _plan(cfg, axes, brax_env, max_weight_bytes, point_config)
     _warn_if_one_core(devices)
+    if callback == AUTO:
+        callback = TerminalProgress()
 
     total = sum(len(p[3]) for p in plans)
     results, timings, done = {}, dict(compile_seconds=0.0, run_seconds=0.0, cpu_seconds=0.0), 0
@@ -306,7 +397,7 @@ def sweep(cfg: Config, key, *, brax_env=None, chunk_epochs: Optional[int] = None
                 batch = batch + [batch[-1]] * (size - real)
             lanes = {name: np.repeat(np.asarray([p[name] for p in batch]), n)
                      for name in leaf_names}
-            label = " ".join(str(v) for v in (base.env, base.estimator))
+            label = " ".join(str(v) for v in (base.env, base.cell_name))
             info = dict(computation=done, computations=total, label=label, points=real)
             hook = None if callback is None else (lambda p, info=info: callback({**p, **info}))
             batch_keys = keys if len(batch) == 1 else _tile(keys, len(batch))
@@ -367,4 +458,4 @@ def _assemble(cfg, axes, grid, results: dict, timings: dict) -> SweepResult:
                        timings=timings)
 
 
-__all__ = ["sweep", "check_sweep", "SweepResult", "LEAF_FIELDS", "STATIC_FIELDS", "RESULT_ARRAYS"]
+__all__ = ["sweep", "check_sweep", "grid_configs", "SweepResult", "TerminalProgress", "LEAF_FIELDS", "STATIC_FIELDS", "RESULT_ARRAYS"]

@@ -137,7 +137,23 @@ class Result:
 # ----------------------------------------------------------------------------------------------
 # Set-up: what the env says of itself, and checks that run before anything is compiled
 # ----------------------------------------------------------------------------------------------
-def _env_spec(env, cfg: Config):
+class WeightMemoryError(ValueError):
+    """A config whose runs' float32 weights (actor and critic) exceed the memory limit; its
+    attributes say what sets the size (num_seeds, num_repeats, rbf_per_dim, obs_dim)."""
+
+    def __init__(self, cfg: Config, obs_dim: int, limit: int):
+        self.num_seeds, self.num_repeats = cfg.num_seeds, cfg.num_repeats
+        self.rbf_per_dim, self.obs_dim, self.limit = cfg.rbf_per_dim, obs_dim, limit
+        self.features = cfg.rbf_per_dim ** obs_dim
+        self.bytes = 2 * 4 * self.features * cfg.num_runs
+        super().__init__(
+            f"the weights of num_seeds={cfg.num_seeds} x num_repeats={cfg.num_repeats} = "
+            f"{cfg.num_runs} runs x {self.features} features (rbf_per_dim={cfg.rbf_per_dim} ** "
+            f"{obs_dim} observation dims) x 2 (actor, critic) float32 take "
+            f"{self.bytes / 2**30:.1f} GiB, more than max_weight_bytes={limit / 2**30:.3g} GiB")
+
+
+def _env_spec(env, cfg: Config, max_weight_bytes: int = MAX_WEIGHT_BYTES):
     base = getattr(env, "unwrapped", env)
     if not all(hasattr(env, name) for name in ("reset", "step", "action_size")):
         raise ValueError(f"env={type(env).__name__} is not a brax Env: it needs reset, step and "
@@ -160,25 +176,25 @@ def _env_spec(env, cfg: Config):
         if length is None:
             raise ValueError(f"env {type(base).__name__} has no max_episode_steps; "
                              "set episode_length")
-    features = cfg.rbf_per_dim ** len(low)
-    weight_bytes = 2 * 4 * features * cfg.num_runs
-    if weight_bytes > MAX_WEIGHT_BYTES:
-        raise ValueError(f"rbf_per_dim={cfg.rbf_per_dim} gives {features} features per weight "
-                         f"vector ({weight_bytes / 2**30:.1f} GiB for {cfg.num_runs} runs); "
-                         f"at most {MAX_WEIGHT_BYTES / 2**30:.0f} GiB is allowed")
+    if 2 * 4 * cfg.rbf_per_dim ** len(low) * cfg.num_runs > max_weight_bytes:
+        raise WeightMemoryError(cfg, len(low), max_weight_bytes)
     return low, high, int(length)
 
 
-def check(cfg: Config, env=None):
-    """Every check `train` makes before compiling (config values, env interface, memory); returns
-    the env. Raises ValueError with a one-line message naming the bad value."""
+def check(cfg: Config, env=None, max_weight_bytes: int = MAX_WEIGHT_BYTES):
+    """Every check `train` makes before compiling (config values, env interface, memory: the
+    runs' weights within max_weight_bytes, else WeightMemoryError); returns the env. Raises
+    ValueError with a one-line message naming the bad value."""
     if not isinstance(cfg, Config):
         raise TypeError(f"cfg must be a jaxmvd.Config, got {type(cfg).__name__}")
     cfg.validate()
+    if isinstance(max_weight_bytes, bool) or not isinstance(max_weight_bytes, (int, np.integer)) \
+            or max_weight_bytes < 1:
+        raise ValueError(f"max_weight_bytes={max_weight_bytes!r} must be an integer >= 1")
     if env is None:
         import envs
         env = envs.make(cfg.env)
-    _env_spec(env, cfg)
+    _env_spec(env, cfg, max_weight_bytes)
     return env
 
 
@@ -735,7 +751,8 @@ def _check_call(key, chunk_epochs, devices) -> None:
 
 
 def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
-          callback: Optional[Callable[[dict], Any]] = None, devices=None) -> Result:
+          callback: Optional[Callable[[dict], Any]] = None, devices=None,
+          max_weight_bytes: int = MAX_WEIGHT_BYTES) -> Result:
     """Train cfg.num_seeds x cfg.num_repeats independent runs of AC-SF / AC-MVD.
 
     key: a `jax.random.key`, a legacy `PRNGKey` or an int seed. env: any brax `Env` with
@@ -744,7 +761,8 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     each with epochs_done, epochs, mean_return (latest epoch, over runs) and elapsed seconds.
     devices: the runs axis is sharded over these (default: all of `jax.devices()`); when the
     number of runs is not a multiple of their count, padding runs are computed and dropped.
-    Results do not depend on the devices.
+    Results do not depend on the devices. max_weight_bytes: the most the runs' float32 weights
+    may take (default 8 GiB); a config over it raises `WeightMemoryError` before compiling.
 
     The compiled program is kept for the rest of the process, keyed by what changes it (the
     static Config fields, the env, the number of runs, the chunk size, the devices): a call
@@ -757,7 +775,7 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     each process computes the runs on its own devices, and every process returns the same
     complete Result (timings: the slowest process's wall time, the CPU time of all processes).
     """
-    env = check(cfg, env)
+    env = check(cfg, env, max_weight_bytes)
     _check_call(key, chunk_epochs, devices)
     _warn_if_one_core(devices)
     runner = _Run(cfg, env)
