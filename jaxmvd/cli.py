@@ -22,7 +22,7 @@ import warnings
 from pathlib import Path
 
 from jaxmvd import distributed
-from jaxmvd.config import BRANCH_STATES, PROBES, SIGMA_SCHEDULES, Config
+from jaxmvd.config import BRANCH_STATES, MAX_WEIGHT_BYTES, PROBES, SIGMA_SCHEDULES, Config
 from jaxmvd.distributed import DEFAULT_AUTO_TIMEOUT, DEFAULT_TIMEOUT, parse_address
 from jaxmvd.estimators import ESTIMATORS, check_kind
 from jaxmvd.plots import plural, runs_text
@@ -108,6 +108,19 @@ def _parse_float(text):
         return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+
+
+def _parse_gib(text):
+    x = _parse_float(text)
+    if not (math.isfinite(x) and x > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a number of GiB > 0")
+    return x
+
+
+def max_weight_bytes(args) -> int:
+    """--max-memory GiB as the library's max_weight_bytes (default MAX_WEIGHT_BYTES)."""
+    gib = getattr(args, "max_memory", None)
+    return MAX_WEIGHT_BYTES if gib is None else max(1, int(gib * 2**30))
 
 
 def _optional(parse):
@@ -198,8 +211,12 @@ def add_config_flags(parser: argparse.ArgumentParser, exclude=(), lists: bool = 
             else:
                 if f.name == "env":
                     parse, meta = _choice(envs.NAMES), "NAME"
-                elif f.name == "sigma_schedule":
-                    parse, meta = _choice(SIGMA_SCHEDULES), "NAME"
+                elif f.name in CHOICES:
+                    parse, meta = _choice(CHOICES[f.name]), "NAME"
+                elif f.name == "switch_estimator":
+                    parse, meta = _optional(parse_estimator), "KIND|none"
+                elif base is str:   # a str field without a fixed set: taken as written
+                    parse, meta = str, "TEXT"
                 elif base is bool:
                     parse, meta = _parse_bool, "BOOL"
                 else:
@@ -235,6 +252,12 @@ def add_common_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=_parse_int, default=0,
                         help="root PRNG seed; run (seed i, repeat j) uses "
                              "fold_in(fold_in(key, i), j) (default: 0)")
+    parser.add_argument("--max-memory", type=_parse_gib, default=None, metavar="GIB",
+                        help="the most the runs' float32 weights (actor and critic) of one "
+                             "computation may take, in GiB; --seeds x --repeats (x a sweep's "
+                             "points, which run in groups that fit) x the features "
+                             "(--rbf-per-dim ** observation dims) x 8 bytes (default: "
+                             f"{MAX_WEIGHT_BYTES / 2**30:g})")
     parser.add_argument("--chunk-epochs", type=_parse_int, default=None, metavar="N",
                         help="epochs per jitted chunk, i.e. per progress update; results do not "
                              f"depend on it (default: about epochs/{TARGET_CHUNKS})")
@@ -265,15 +288,21 @@ def add_distributed_flags(parser: argparse.ArgumentParser) -> None:
                             "with --distributed)")
 
 
+def preset_config(preset: str, **fields) -> Config:
+    """The Config a --preset makes of the given fields (env and estimator among them): every
+    command builds its cells here, so one preset means one config everywhere."""
+    if preset == "authors":
+        return Config.authors_code(**fields)
+    return Config.paper(**fields) if preset == "paper" else Config(**fields)
+
+
 def make_config(args, env=None, estimator=None) -> Config:
     """The Config of one cell: the preset, overridden by the flags that were given."""
     given = {f.name: getattr(args, f.name) for f in dataclasses.fields(Config)
              if getattr(args, f.name, None) is not None}
     given["env"] = env or given.get("env") or Config().env
     given["estimator"] = estimator or Config().estimator
-    if args.preset == "authors":
-        return Config.authors_code(**given)
-    return Config.paper(**given) if args.preset == "paper" else Config(**given)
+    return preset_config(args.preset, **given)
 
 
 def check_args(args) -> None:
@@ -323,13 +352,33 @@ def check_distributed_args(args) -> None:
                              "second")
 
 
-def check_config(cfg: Config) -> None:
-    """cfg.validate() and the trainer's set-up checks, as a UsageError naming the flag."""
+def check_config(cfg: Config, args=None) -> None:
+    """cfg.validate() and the trainer's set-up checks (memory within --max-memory), as a
+    UsageError naming the flag."""
+    from jaxmvd.trainer import WeightMemoryError, check
     try:
-        cfg.validate()
-        _check_env_spec(cfg)
+        check(cfg, max_weight_bytes=max_weight_bytes(args))
+    except WeightMemoryError as err:
+        raise memory_error(err, args) from None
     except ValueError as err:
         raise usage_error(err) from None
+
+
+def memory_error(err, args=None, points: int = 1) -> UsageError:
+    """A WeightMemoryError in the flags' words: what sets the size (--seeds x --repeats, a
+    sweep's points, --rbf-per-dim) and --max-memory, naming first the size flag that was given."""
+    given = [name for name in ("num_seeds", "num_repeats", "rbf_per_dim")
+             if args is not None and getattr(args, name, None) is not None]
+    flag = flag_of(given[0] if given else "num_seeds")
+    gib = getattr(args, "max_memory", None) or err.limit / 2**30   # as the user wrote it
+    per = (f" for one point (the sweep's {points} points run in groups that fit)"
+           if points > 1 else "")
+    return UsageError(flag, f"--seeds {err.num_seeds} x --repeats {err.num_repeats} = "
+                            f"{err.num_seeds * err.num_repeats} runs x {err.features} features "
+                            f"(--rbf-per-dim {err.rbf_per_dim} ** {err.obs_dim} observation "
+                            f"dims) x 2 float32 weights take {err.bytes / 2**30:.1f} GiB, more "
+                            f"than --max-memory {gib:g} GiB{per}; lower --seeds, "
+                            "--repeats or --rbf-per-dim, or raise --max-memory")
 
 
 def usage_error(err: ValueError) -> UsageError:
@@ -339,12 +388,6 @@ def usage_error(err: ValueError) -> UsageError:
     hits = [(m.start(), n) for n in names
             if (m := re.search(rf"(?<![\w-]){re.escape(n)}(?![\w-])", message))]
     return UsageError(flag_of(min(hits)[1]) if hits else "", message)
-
-
-def _check_env_spec(cfg: Config) -> None:
-    """The trainer's checks of env and feature sizes (they run before compiling; cheap)."""
-    from jaxmvd.trainer import check
-    check(cfg)
 
 
 def check_out(path) -> Path:
@@ -460,7 +503,8 @@ def cell_label(cfg: Config) -> str:
     return f"{cfg.env} {cfg.cell_name}"
 
 
-def train_cells(cfgs, seed: int, chunk_epochs=None, stream=None, prefix=lambda i: ""):
+def train_cells(cfgs, seed: int, chunk_epochs=None, stream=None, prefix=lambda i: "",
+                max_weight_bytes: int = MAX_WEIGHT_BYTES):
     """Train each Config in turn with progress lines; KeyboardInterrupt after a Ctrl-C.
 
     Returns the Results. On an interrupt, the message names the cell and epoch reached.
@@ -480,7 +524,7 @@ def train_cells(cfgs, seed: int, chunk_epochs=None, stream=None, prefix=lambda i
             progress = Progress(label, stop, stream)
             try:
                 results.append(train(cfg, jax.random.key(seed), chunk_epochs=chunk,
-                                     callback=progress))
+                                     callback=progress, max_weight_bytes=max_weight_bytes))
             except KeyboardInterrupt:
                 raise KeyboardInterrupt(f"{label} at epoch {progress.epochs_done}/{cfg.epochs}")
             report_diverged(results[-1], stream)
@@ -507,9 +551,19 @@ def table_header(last: int = 100) -> str:
             f"{'CPU s/epoch':>11}  {'compile s':>9}  {'diverged':>8}")
 
 
+NO_CI = "n/a"
+NO_CI_NOTE = ("± n/a: a 95% CI needs at least 2 seeds (or, with --seeds 1, 2 repeats) whose "
+              "runs did not diverge")
+
+
+def _ci(x) -> str:
+    """A CI half-width, or 'n/a' where there is none (fewer than 2 seeds: NO_CI_NOTE says why)."""
+    return f"{x:.1f}" if math.isfinite(x) else NO_CI
+
+
 def table_line(result) -> str:
     s = result.summary()
-    reward = f"{s['reward_mean']:.1f} ± {s['reward_ci95']:.1f}"
+    reward = f"{s['reward_mean']:.1f} ± {_ci(s['reward_ci95'])}"
     return (f"{s['env']:<12} {s['estimator']:<14} {reward:>28}  "
             f"{s['cpu_seconds_per_epoch']:>11.4f}  {s['compile_seconds']:>9.1f}  "
             f"{len(s['diverged_runs']):>4}/{s['num_runs']:<3}")
@@ -529,30 +583,45 @@ def interrupted_exit(prog: str, err: KeyboardInterrupt) -> int:
 # ----------------------------------------------------------------------------------------------
 # Sweeps: comma lists of values as the axes of jaxmvd.sweep
 # ----------------------------------------------------------------------------------------------
-def sweep_config(args):
-    """(base Config, axes) from flags that take comma lists: a flag with one value overrides the
-    preset, one with several is an axis. env and estimator are always axes (one value or more),
-    so that every row names them; with --preset paper an env name means what Config.paper
-    makes of it ('pendulum' is the paper's Pendulum-v0)."""
+def sweep_plan(args):
+    """(base Config, axes, point_config) from flags that take comma lists: a flag with one value
+    overrides the preset, one with several is an axis. env and estimator are always axes (one
+    value or more), so that every row names them; an env name means what the preset makes of
+    it ('pendulum' is the paper's Pendulum-v0 under paper and authors). point_config(static
+    values) is the preset's Config of that combination (`preset_config`, as `jaxmvd.run` makes it: with
+    --preset authors, MVD branches from s_{t+1} and SF from s_t), the flags with one value
+    overriding it; the sweep then replaces its leaf axes."""
     lists = {f.name: getattr(args, f.name) for f in dataclasses.fields(Config)
              if getattr(args, f.name, None) is not None}
     single = {k: v[0] for k, v in lists.items() if len(v) == 1 and k not in ("env", "estimator")}
-    cfg = Config.paper(**single) if args.preset == "paper" else Config(**single)
-    envs_ = lists.get("env", (Config().env,))
-    if args.preset == "paper":
-        envs_ = tuple(Config.paper(env=e).env for e in envs_)
+    envs_ = tuple(preset_config(args.preset, env=e).env
+                  for e in lists.get("env", (Config().env,)))
     axes = dict(env=envs_, estimator=lists.get("estimator", (Config().estimator,)))
     axes.update({f.name: lists[f.name] for f in dataclasses.fields(Config)
                  if f.name in lists and len(lists[f.name]) > 1 and f.name not in axes})
-    cfg = cfg.replace(env=axes["env"][0], estimator=axes["estimator"][0])
-    return cfg, axes
+
+    def point_config(values: dict) -> Config:
+        return preset_config(args.preset, **{**single, **values})
+
+    cfg = point_config({n: v[0] for n, v in axes.items() if n in _static_fields()})
+    return cfg, axes, point_config
 
 
-def check_sweep_config(cfg: Config, axes: dict) -> dict:
-    """jaxmvd.sweeps.check_sweep (every point's config, env and memory), as a UsageError."""
+def _static_fields():
+    return tuple(f.name for f in dataclasses.fields(Config) if f.metadata.get("static"))
+
+
+def check_sweep_config(cfg: Config, axes: dict, point_config=None, args=None) -> dict:
+    """jaxmvd.sweeps.check_sweep (every point's config, env and memory within --max-memory), as
+    a UsageError."""
     from jaxmvd.sweeps import check_sweep
+    from jaxmvd.trainer import WeightMemoryError
     try:
-        return check_sweep(cfg, **axes)
+        return check_sweep(cfg, point_config=point_config,
+                           max_weight_bytes=max_weight_bytes(args), **axes)
+    except WeightMemoryError as err:
+        raise memory_error(err, args, points=math.prod(len(v) for v in axes.values())) \
+            from None
     except ValueError as err:
         raise usage_error(err) from None
 
@@ -580,16 +649,17 @@ class SweepProgress:
         self.progress(info)
 
 
-def train_sweep(cfg: Config, axes: dict, seed: int, chunk_epochs=None, stream=None):
+def train_sweep(cfg: Config, axes: dict, seed: int, chunk_epochs=None, stream=None,
+                point_config=None, max_weight_bytes: int = MAX_WEIGHT_BYTES):
     """jaxmvd.sweep with progress lines on `stream`; KeyboardInterrupt after a Ctrl-C."""
     import jax
 
-    from jaxmvd.config import MAX_WEIGHT_BYTES
     from jaxmvd.sweeps import _plan, sweep
 
     stream = stream or info_stream()
     points = math.prod(len(v) for v in axes.values())
-    computations = sum(len(plan[3]) for plan in _plan(cfg, axes, None, MAX_WEIGHT_BYTES)[1])
+    computations = sum(len(plan[3]) for plan in _plan(cfg, axes, None, max_weight_bytes,
+                                                      point_config)[1])
     chunk = chunk_epochs or auto_chunk(cfg.epochs)
     shape = " x ".join(f"{k} {len(v)}" for k, v in axes.items() if len(v) > 1) or "1 point"
     print(f"sweep: {plural(points, 'point')} ({shape}) x {runs_text(cfg)} in "
@@ -599,6 +669,7 @@ def train_sweep(cfg: Config, axes: dict, seed: int, chunk_epochs=None, stream=No
         progress = SweepProgress(stop, stream)
         try:
             result = sweep(cfg, jax.random.key(seed), chunk_epochs=chunk, callback=progress,
+                           point_config=point_config, max_weight_bytes=max_weight_bytes,
                            **axes)
         except KeyboardInterrupt:
             raise KeyboardInterrupt(progress.where or "while compiling")
@@ -629,10 +700,14 @@ def sweep_table(result, last: int = 100) -> list[str]:
     lines = ["  ".join(n.ljust(w) for n, w in zip(names, widths)) +
              f"  {reward_head:>28}  {'diverged':>8}  best"]
     for i, (r, c) in enumerate(zip(rows, cells)):
-        reward = f"{_fmt_reward(r['reward_mean'])} ± {_fmt_reward(r['reward_ci95'])}"
+        ci = _fmt_reward(r['reward_ci95']) if math.isfinite(r['reward_ci95']) else NO_CI
+        reward = f"{_fmt_reward(r['reward_mean'])} ± {ci}"
         lines.append("  ".join(x.ljust(w) for x, w in zip(c, widths)) +
                      f"  {reward:>28}  {len(r['diverged_runs']):>4}/{r['num_runs']:<3}"
                      f"  {'*' if i in best else ''}".rstrip())
+    if any(not math.isfinite(r["reward_ci95"]) and math.isfinite(r["reward_mean"])
+           for r in rows):
+        lines.append(NO_CI_NOTE)
     return lines
 
 

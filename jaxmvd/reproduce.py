@@ -30,8 +30,8 @@ import time
 from pathlib import Path
 
 from jaxmvd.cli import (Parser, UsageError, check_args, check_config, check_out, command_parser,
-                        default_out, make_config, run_command, start_command, train_cells,
-                        usage_exit)
+                        default_out, make_config, max_weight_bytes, run_command, start_command,
+                        train_cells, usage_exit)
 from jaxmvd.config import Config
 from jaxmvd.estimators import MVD_KINDS, mvd_constant
 from jaxmvd.fidelity import (PAPER_ROUNDING, PAPER_TABLE2, PAPER_VARIANCE, PRESETS, inside,
@@ -101,6 +101,24 @@ def _sci(x) -> str:
         return "0"
     mant, exp = f"{x:.1e}".split("e")
     return f"{mant}e{int(exp)}"
+
+
+def _fold(x) -> str:
+    """A ratio as it is read: 4.5 -> '4.5', 1020 -> '1000', 6210 -> '6200' (two significant
+    digits, never '1e+03')."""
+    if x is None or x != x or math.isinf(x):
+        return "n/a"
+    return f"{x:.2g}" if x < 100 else f"{float(f'{x:.2g}'):.0f}"
+
+
+def _where(mean, p_mean, p_ci) -> str:
+    """'inside the paper's interval (... widened by 0.5 for its rounding: -210.5 to -177.5)'
+    or 'outside the paper's interval': the widening is said wherever it is used."""
+    if not inside(mean, p_mean, p_ci):
+        return "outside the paper's interval"
+    lo, hi = p_mean - p_ci - PAPER_ROUNDING, p_mean + p_ci + PAPER_ROUNDING
+    return (f"inside the paper's interval ({p_mean} ± {p_ci} widened by {PAPER_ROUNDING} for "
+            f"its rounding to whole numbers: {lo:g} to {hi:g})")
 
 
 def _pm(stats, digits=1) -> str:
@@ -176,16 +194,16 @@ def explain(cells: dict, variances: dict, fidelity, epochs: int) -> list:
         head = f"- **{_cell_name(cell)}** (paper {p_mean} ± {p_ci}): "
         if fidelity is None:
             s = result.summary()
-            where = "inside" if inside(s["reward_mean"], p_mean, p_ci) else "outside"
-            lines.append(head + f"ours {_pm(s)} (one root key), {where} the paper's interval, "
+            where = _where(s["reward_mean"], p_mean, p_ci)
+            lines.append(head + f"ours {_pm(s)} (one root key), {where}, "
                          f"{_signed(s['reward_mean'] - p_mean)} from its centre. Run with "
                          "`--fidelity` to attribute the gap to the presets' differences.")
             continue
         rows = fidelity[cell]
         paper = rows["paper"]
-        where = "inside" if paper["inside"] else "outside"
+        where = _where(paper["reward_mean"], p_mean, p_ci)
         text = (f"`Config.paper` gives {_pm(paper)} ({plural(paper['units'], 'seed')} over "
-                f"{plural(paper['keys'], 'root key')}), {where} the paper's interval.")
+                f"{plural(paper['keys'], 'root key')}), {where}.")
         if cell[1] in MVD_KINDS:
             text += (f" Applying c moves it by {_move(rows['paper+c'], rows['paper-c'])}"
                      f"; branching from s_(t+1) (slip 1) moves it by "
@@ -247,7 +265,7 @@ def explain(cells: dict, variances: dict, fidelity, epochs: int) -> list:
         trend = {p: v[-1] / v[0] for p, v in by_probe.items() if v[0] > 0}
         if len(trend) == 2:
             text += " From the first range to the last the variance " + " and ".join(
-                f"{'rises' if t > 1 else 'falls'} {max(t, 1 / t):.2g}-fold under the {p} probe"
+                f"{'rises' if t > 1 else 'falls'} {_fold(max(t, 1 / t))}-fold under the {p} probe"
                 for p, t in trend.items()) + "."
         if cell[1] == "sf" and frozen[-1] > 0:
             text += (f" The mixed probe's TD error compares V and r of unrelated states, which "
@@ -504,7 +522,7 @@ def main(argv=None) -> int:
                                        f"{FIDELITY_KEYS - 1}, which must be < 2**32")
         jobs, wanted = plan(args, cells)
         for cfg, _, _ in jobs:
-            check_config(cfg)
+            check_config(cfg, args)
         out = check_out(args.out or default_out("reproduce"))
     except UsageError as err:
         return usage_exit(prog, err)
@@ -515,7 +533,7 @@ def main(argv=None) -> int:
         done = {}
         for n, (cfg, key, label) in enumerate(jobs):
             done[(cfg, key)] = train_cells(
-                [cfg], key, args.chunk_epochs,
+                [cfg], key, args.chunk_epochs, max_weight_bytes=max_weight_bytes(args),
                 prefix=lambda i, n=n, label=label: f"[{n + 1}/{len(jobs)}] {label}")[0]
         table = {cell: done[wanted[("table", cell)]] for cell in cells}
         probes = {cell: {p: done[wanted[("probe", cell, p)]] for p in ("frozen", "mixed")}

@@ -18,11 +18,12 @@ Exit status: 0 done; 1 the processes could not meet (one line naming the coordin
 """
 from __future__ import annotations
 
+import math
 import sys
 
-from jaxmvd.cli import (UsageError, check_args, check_config, check_out, command_parser,
-                        default_out, make_config, run_command, start_command, table_header,
-                        table_line, train_cells, usage_exit)
+from jaxmvd.cli import (NO_CI_NOTE, UsageError, check_args, check_config, check_out,
+                        command_parser, default_out, make_config, max_weight_bytes, run_command,
+                        start_command, table_header, table_line, train_cells, usage_exit)
 from jaxmvd.config import Config
 
 
@@ -46,7 +47,7 @@ def main(argv=None) -> int:
         check_args(args)
         cfgs = [make_config(args, estimator=k) for k in kinds]
         for cfg in cfgs:
-            check_config(cfg)
+            check_config(cfg, args)
         out = check_out(args.out or default_out(cfgs[0].env, "+".join(kinds)))
     except UsageError as err:
         return usage_exit(prog, err)
@@ -57,13 +58,16 @@ def main(argv=None) -> int:
                   command=prog.split() + list(sys.argv[1:] if argv is None else argv))
 
     status, results, main_process = run_command(
-        args, prog, out, lambda: train_cells(cfgs, args.seed, args.chunk_epochs), write)
+        args, prog, out, lambda: train_cells(cfgs, args.seed, args.chunk_epochs,
+                                           max_weight_bytes=max_weight_bytes(args)), write)
     if status is not None:
         return status
     if main_process:
         print(table_header(results[0].summary()["last_epochs"]))
         for r in results:
             print(table_line(r))
+        if any(not math.isfinite(r.summary()["reward_ci95"]) for r in results):
+            print(NO_CI_NOTE)
         print(f"results: {out}")
     return 0
 

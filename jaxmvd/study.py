@@ -31,8 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from jaxmvd.cli import (UsageError, check_args, check_config, command_parser,
-                        interrupted_exit, make_config, start_command, terminate_as_interrupt,
-                        train_cells, usage_exit)
+                        interrupted_exit, make_config, max_weight_bytes, start_command,
+                        terminate_as_interrupt, train_cells, usage_exit)
 
 ENVS = ("pendulum", "mountaincar")
 ENV_TITLES = {"pendulum": "Pendulum", "mountaincar": "MountainCar"}
@@ -77,6 +77,9 @@ def _parse_lrs(text):
         raise UsageError("--pilot-lrs", f"{text!r} must be a comma list of numbers") from None
     if not lrs or any(not math.isfinite(x) or x < 0 for x in lrs):
         raise UsageError("--pilot-lrs", f"{text!r}: every sigma_lr must be a finite number >= 0")
+    twice = next((x for i, x in enumerate(lrs) if x in lrs[:i]), None)
+    if twice is not None:   # as a sweep's comma lists: the pilot would train it twice
+        raise UsageError("--pilot-lrs", f"{text!r} lists the value {twice:g} twice")
     return lrs
 
 
@@ -124,11 +127,11 @@ def cpu_per_run(result) -> float:
 # Figures
 # ----------------------------------------------------------------------------------------------
 def _lines_legend(ax):
-    """A legend of the lines only (the bands are the same colours, lighter)."""
-    lines = [h for h in ax.get_lines() if not h.get_label().startswith("_")]
-    ax.legend(lines, [h.get_label().replace(": geometric mean ± 95% CI", "")
-                      .replace(": mean ± 95% CI", "") for h in lines],
-              fontsize="x-small", loc="best")
+    """The panel's legend in the study's smaller type (its entries and title as drawn)."""
+    legend = ax.get_legend()
+    if legend is not None:
+        for text in [*legend.get_texts(), legend.get_title()]:
+            text.set_fontsize("x-small")
 
 
 def plot_learned(env, fixed, learned, path):
@@ -173,10 +176,7 @@ def plot_reward_vs_cpu(switch_cells: dict, path):
             ax.errorbar(cpu_per_run(r), s["reward_mean"], yerr=s["reward_ci95"], fmt="o",
                         capsize=4, color=plots._color(r.config.cell_name, i),
                         label=plots.result_label(r))
-        # joined in the order of the MVD share of the epochs: SF, @400, @250, @100, MVD
-        order = [cells[0], *cells[-2:0:-1], cells[-1]]
-        ax.plot([cpu_per_run(r) for r in order], [r.summary()["reward_mean"] for r in order],
-                color="gray", linewidth=0.6, alpha=0.6, zorder=0)
+        # points only: the cells are different configurations, not samples of one curve
         ax.set_title(f"{plots.env_label(cells[0].config.env)}: final reward against CPU time",
                      fontsize="medium")
         ax.set_xlabel("CPU seconds per run (training, compilation excluded)")
@@ -399,7 +399,7 @@ def main(argv=None) -> int:
             check_out(out)
         base = {env: make_config(args, env=env, estimator="sf") for env in ENVS}
         for cfg in base.values():
-            check_config(cfg.replace(sigma_schedule="learn"))
+            check_config(cfg.replace(sigma_schedule="learn"), args)
         epochs = base[ENVS[0]].epochs
         if epochs < 2:
             raise UsageError("--epochs", f"epochs={epochs}: the switch needs at least 2")
@@ -417,6 +417,7 @@ def main(argv=None) -> int:
                                             num_seeds=PILOT_SEEDS, num_repeats=1)
                           for env, k, lr in pilot_keys]
             pilot_res = train_cells(pilot_cfgs, args.seed + PILOT_KEY, args.chunk_epochs,
+                                    max_weight_bytes=max_weight_bytes(args),
                                     prefix=lambda i: f"[pilot {i + 1}/{len(pilot_cfgs)}] "
                                                      f"lr {pilot_keys[i][2]:g} ")
             pilot, chosen = {}, {}
@@ -436,6 +437,7 @@ def main(argv=None) -> int:
                     cells.append((env, "switch", base[env].replace(
                         estimator=SWITCH[0], switch_estimator=SWITCH[1], switch_epoch=e)))
             results = train_cells([c for *_, c in cells], args.seed, args.chunk_epochs,
+                                  max_weight_bytes=max_weight_bytes(args),
                                   prefix=lambda i: f"[{i + 1}/{len(cells)}] "
                                                    f"{cells[i][1]} ")
             fixed = {env: {} for env in ENVS}

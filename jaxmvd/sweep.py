@@ -5,7 +5,8 @@
         --seeds 5 --repeats 1 --epochs 200
 
 Every `Config` flag takes one value (it overrides the preset) or a comma list (an axis of the
-grid); `--preset paper` (default) or `none` as for `python -m jaxmvd.run`. All points use the
+grid); `--preset paper` (default), `authors` or `none` as for `python -m jaxmvd.run`: each
+point is the config `python -m jaxmvd.run` makes of the same flags. All points use the
 same root key (--seed): they differ only by their settings. Progress goes to stderr; stdout gets
 one line per point (reward ± 95% CI, diverged runs; '*' marks each env and estimator's best) and
 the folder's name. The folder appears whole, or not at all:
@@ -32,8 +33,8 @@ import types
 
 from jaxmvd import sweeps as _sweeps
 from jaxmvd.cli import (UsageError, check_args, check_out, check_sweep_config, command_parser,
-                        default_out, run_command, start_command, sweep_config, sweep_table,
-                        train_sweep, usage_exit)
+                        default_out, max_weight_bytes, run_command, start_command, sweep_plan,
+                        sweep_table, train_sweep, usage_exit)
 
 
 def build_parser():
@@ -51,8 +52,8 @@ def main(argv=None) -> int:
     command = prog.split() + list(sys.argv[1:] if argv is None else argv)
     try:
         check_args(args)
-        cfg, axes = sweep_config(args)
-        axes = check_sweep_config(cfg, axes)
+        cfg, axes, point_config = sweep_plan(args)
+        axes = check_sweep_config(cfg, axes, point_config, args)
         out = check_out(args.out or default_out("sweep", "+".join(axes["env"]),
                                                 "+".join(axes["estimator"])))
     except UsageError as err:
@@ -63,7 +64,8 @@ def main(argv=None) -> int:
         write_sweep(folder, result, seed=args.seed, preset=args.preset, command=command)
 
     status, result, main_process = run_command(
-        args, prog, out, lambda: train_sweep(cfg, axes, args.seed, args.chunk_epochs), write)
+        args, prog, out, lambda: train_sweep(cfg, axes, args.seed, args.chunk_epochs, point_config=point_config,
+                            max_weight_bytes=max_weight_bytes(args)), write)
     if status is not None:
         return status
     if main_process:
