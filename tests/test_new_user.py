@@ -343,10 +343,11 @@ def test_library_limit_is_max_weight_bytes():
 # ----------------------------------------------------------------------------------------------
 def test_study_rejects_a_pilot_lr_listed_twice(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
+    (tmp_path / "s").mkdir()   # checked after the flags: the duplicate is what is reported
     line = _one_line_usage(*_main("study", ["--pilot-lrs", "1e-4,1e-4", "--out", "s"], capsys),
                            "--pilot-lrs")
     assert "lists the value 0.0001 twice" in line
-    assert list(tmp_path.iterdir()) == []
+    assert [p.name for p in tmp_path.iterdir()] == ["s"]
 
 
 def test_one_seed_says_why_there_is_no_interval(tmp_path, capsys, monkeypatch):

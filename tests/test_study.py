@@ -36,7 +36,7 @@ def _fake(cfg, seed):
 
 
 def test_study_folder_tables_and_generated_answers(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(study, "train_cells", lambda cfgs, seed, chunk=None, prefix=None: [
+    monkeypatch.setattr(study, "train_cells", lambda cfgs, seed, chunk=None, prefix=None, **kw: [
         _fake(c, seed) for c in cfgs])
     out = tmp_path / "study"
     code = study.main(["--seeds", "4", "--repeats", "2", "--epochs", "500", "--out", str(out)])
