@@ -397,8 +397,12 @@ def main(argv=None) -> int:
         if not args.replace:
             from jaxmvd.cli import check_out
             check_out(out)
-        base = {env: make_config(args, env=env, estimator="sf") for env in ENVS}
-        for cfg in base.values():
+        # each cell is the preset's config of its env and estimator, as `jaxmvd.run` makes it
+        # (with --preset authors, MVD's branches step from s_{t+1}, SF's from s_t)
+        cell = {(env, k): make_config(args, env=env, estimator=k)
+                for env in ENVS for k in LEARN_ESTIMATORS}
+        base = {env: cell[env, SWITCH[0]] for env in ENVS}
+        for cfg in cell.values():
             check_config(cfg.replace(sigma_schedule="learn"), args)
         epochs = base[ENVS[0]].epochs
         if epochs < 2:
@@ -413,8 +417,8 @@ def main(argv=None) -> int:
     try:
         with terminate_as_interrupt():
             pilot_keys = [(env, k, lr) for env in ENVS for k in LEARN_ESTIMATORS for lr in lrs]
-            pilot_cfgs = [base[env].replace(estimator=k, sigma_schedule="learn", sigma_lr=lr,
-                                            num_seeds=PILOT_SEEDS, num_repeats=1)
+            pilot_cfgs = [cell[env, k].replace(sigma_schedule="learn", sigma_lr=lr,
+                                               num_seeds=PILOT_SEEDS, num_repeats=1)
                           for env, k, lr in pilot_keys]
             pilot_res = train_cells(pilot_cfgs, args.seed + PILOT_KEY, args.chunk_epochs,
                                     max_weight_bytes=max_weight_bytes(args),
@@ -430,9 +434,9 @@ def main(argv=None) -> int:
             cells = []   # (env, group, Config)
             for env in ENVS:
                 for k in LEARN_ESTIMATORS:
-                    cells.append((env, "schedule", base[env].replace(estimator=k)))
-                    cells.append((env, "learned", base[env].replace(
-                        estimator=k, sigma_schedule="learn", sigma_lr=chosen[env, k])))
+                    cells.append((env, "schedule", cell[env, k]))
+                    cells.append((env, "learned", cell[env, k].replace(
+                        sigma_schedule="learn", sigma_lr=chosen[env, k])))
                 for e in switches:
                     cells.append((env, "switch", base[env].replace(
                         estimator=SWITCH[0], switch_estimator=SWITCH[1], switch_epoch=e)))

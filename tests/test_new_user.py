@@ -222,8 +222,8 @@ def _expected(preset, env, kind):
 
 @pytest.mark.parametrize("preset", ["paper", "authors", "none"])
 def test_every_preset_means_one_config_on_every_command(preset, tmp_path, capsys, monkeypatch):
-    """What `sweep` and `reproduce` would train for each (env, estimator) under --preset P is
-    P's Config of that cell (the trainings are stopped before compiling)."""
+    """What `sweep`, `reproduce` and `study` would train for each (env, estimator) under
+    --preset P is P's Config of that cell (the trainings are stopped before compiling)."""
     import jaxmvd.reproduce as reproduce
     import jaxmvd.sweep as sweep_cli
 
@@ -263,8 +263,23 @@ def test_every_preset_means_one_config_on_every_command(preset, tmp_path, capsys
     monkeypatch.setattr(reproduce, "train_cells", cells)
     code, _, err = _main("reproduce", flags, capsys)
     assert code == 130, err
+    assert len(jobs) == 4
     for (env, kind), cfg in jobs.items():
         assert cfg == _expected(preset, env, kind), (preset, env, kind)
+    # study: its pilot is the first training, every estimator on both envs with a learned sigma
+    import jaxmvd.study as study
+    pilot = []
+
+    def study_cells(cfgs, *args, **kwargs):
+        pilot.extend(cfgs)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(study, "train_cells", study_cells)
+    code, _, err = _main("study", [*flags, "--pilot-lrs", "1e-4"], capsys)
+    assert code == 130, err
+    assert pilot == [_expected(preset, env, kind).replace(
+        sigma_schedule="learn", sigma_lr=1e-4, num_seeds=study.PILOT_SEEDS, num_repeats=1)
+        for env in study.ENVS for kind in study.LEARN_ESTIMATORS]
 
 
 @pytest.mark.parametrize("preset", ["paper", "authors", "none"])
