@@ -157,11 +157,26 @@ def plot_learned(env, fixed, learned, path):
 
 
 def plot_switch_returns(env, cells, path):
+    """Pure SF and pure MVD with their bands; each switch as a line from its switch epoch on
+    (before it, it is SF's run: the same key, the same estimator), so that five overlapping
+    bands do not hide one another; the table has every cell's interval."""
     from jaxmvd import plots
     fig, ax = plots.plt.subplots(figsize=plots.FIGSIZE)
-    plots.draw_returns(cells, ax, title=f"{plots.env_label(cells[0].config.env)}: SF → MVD "
-                                        f"switches\n{plots.runs_text(cells[0].config)}")
-    _lines_legend(ax)
+    pure = [cells[0], cells[-1]]
+    plots.draw_returns(pure, ax, title=f"{plots.env_label(cells[0].config.env)}: SF → MVD "
+                                       f"switches\n{plots.runs_text(cells[0].config)}")
+    title = ax.get_legend().get_title().get_text()
+    for i, r in enumerate(cells[1:-1], start=1):   # the colours of the reward-vs-CPU figure
+        mean, _ = plots.mean_ci_per_epoch(r.returns, r.diverged_epoch < 0)
+        line = plots.centred_mean(mean, plots.smoothing_window(len(mean)))
+        start = r.config.switch_epoch
+        epochs = np.arange(1, len(mean) + 1)
+        color = plots._color(r.config.cell_name, i)
+        ax.plot(epochs[start:], line[start:], color=color, linewidth=1.5,
+                label=plots.result_label(r))
+        ax.axvline(start + 0.5, color=color, linewidth=0.8, linestyle=":")
+    ax.legend(fontsize="x-small", loc="lower right", title_fontsize="x-small",
+              title=title + "\nswitches: from their switch epoch (dotted) on; before it, SF")
     plots._save(fig, path)
 
 

@@ -503,3 +503,19 @@ def test_reward_against_cpu_joins_no_configurations(figure):
     study.plot_reward_vs_cpu({"pendulum": [sf, *switches, mvd]}, "unused.png")
     ax = figure["fig"].axes[0]
     assert all(len(ln.get_xdata()) <= 1 for ln in ax.get_lines())
+
+
+def test_switch_returns_draw_each_switch_from_its_epoch(figure):
+    """Five overlapping bands hid one another (SF and every switch are the same runs before
+    the switch): only pure SF and MVD have bands; a switch's line starts at its epoch."""
+    from jaxmvd import study
+    sf, mvd = _fake(estimator="sf"), _fake(seed=1)
+    switches = [dataclasses.replace(sf, config=sf.config.replace(switch_estimator="mvd",
+                                                                  switch_epoch=e))
+                for e in (100, 250, 400)]
+    study.plot_switch_returns("pendulum", [sf, *switches, mvd], "unused.png")
+    ax = figure["fig"].axes[0]
+    assert len(ax.collections) == 2
+    starts = {ln.get_label(): np.asarray(ln.get_xdata())[0] for ln in ax.get_lines()
+              if "→" in ln.get_label()}
+    assert starts == {f"SF → MVD at epoch {e}": e + 1 for e in (100, 250, 400)}
