@@ -88,7 +88,7 @@ def _limits(means, halves, log=False):
 
 def rolling_mean(x: np.ndarray, window: int = ROLLING_WINDOW) -> np.ndarray:
     """Trailing mean over the last `window` epochs, NaNs skipped (shorter windows at the start).
-    Not drawn any more (it lags a rising curve by about window - 10 epochs; the figures use
+    Not drawn any more (it lags a rising curve by up to `window` epochs; the figures use
     `centred_mean`); kept for callers."""
     x = np.asarray(x, np.float64)
     finite = np.isfinite(x)
