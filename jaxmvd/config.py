@@ -13,7 +13,8 @@ from typing import Optional
 
 import jax
 
-from jaxmvd.estimators import ESTIMATORS, SF_KINDS, check_kind
+from jaxmvd import estimators as est
+from jaxmvd.estimators import ESTIMATORS, check_kind
 
 STATIC = {"static": True}
 SIGMA_SCHEDULES = ("std", "variance", "learn")
@@ -148,7 +149,7 @@ class Config:
         `Config.paper("mountaincar", ...)`, which no published code of the authors' backs.
         """
         base = dict(mvd_constant=False, probe="mixed",
-                    mvd_branch_state="current" if estimator in SF_KINDS else "next")
+                    mvd_branch_state="next" if _has_branches(estimator) else "current")
         base.update(overrides)
         return cls.paper(env, estimator, **base)
 
@@ -201,7 +202,7 @@ class Config:
         if self.mvd_branch_state not in BRANCH_STATES:
             raise ValueError(f"mvd_branch_state={self.mvd_branch_state!r}; allowed: "
                              f"{', '.join(BRANCH_STATES)}")
-        if self.mvd_branch_state != "current" and self.estimator in SF_KINDS:
+        if self.mvd_branch_state != "current" and not _has_branches(self.estimator):
             raise ValueError(f"mvd_branch_state={self.mvd_branch_state!r} needs branch actions; "
                              f"estimator={self.estimator!r} has none: use 'current'")
         if self.probe not in PROBES:
@@ -233,6 +234,13 @@ class Config:
         if isinstance(epoch, bool) or not isinstance(epoch, int) or not 1 <= epoch < self.epochs:
             raise ValueError(f"switch_epoch={epoch!r} must be an integer in 1..{self.epochs - 1} "
                              f"(epochs={self.epochs})")
+
+
+def _has_branches(kind) -> bool:
+    """Whether the estimator steps the env with other actions than the executed one (MVD's
+    branches, pathwise's differentiated step), so `mvd_branch_state` applies; False for an
+    unknown name (validate names it)."""
+    return kind in est.REGISTRY and est.REGISTRY[kind].values_other_actions
 
 
 def _check_int(name, value, lo):

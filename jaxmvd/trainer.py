@@ -255,8 +255,9 @@ class _Run:
 
     def actor_scale(self, cfg, sigma):
         """1, or 1/c for MVD when mvd_constant=False (the authors' code omits c)."""
-        if cfg.estimator in est.MVD_KINDS and not cfg.mvd_constant:
-            return 1.0 / est.mvd_constant(sigma)
+        constant = est.get(cfg.estimator).constant
+        if constant is not None and not cfg.mvd_constant:
+            return 1.0 / constant(sigma)
         return 1.0
 
     def q_hat(self, cfg, rbf, value, state, t, continuation=None):
@@ -288,22 +289,19 @@ class _Run:
         The new sigma acts from the next step on.
         """
         w, state, g, mu, v, sigma, alive, ret = carry
-        t, slot, eps, weib, maxw = xs           # the step's random numbers, drawn up front
+        t, slot, eps, noise, std_noise = xs     # the step's random numbers, drawn up front
         alive = alive * (t < self.length)       # steps that pad the last block do nothing
-        kind, learn = cfg.estimator, _learns_sigma(cfg)
+        e, learn = est.get(cfg.estimator), _learns_sigma(cfg)
         phi_norm = rbf.norm(g)                  # grad_theta g(s_t) = grad_eta V(s_t) = phi(s_t)
 
         # Sample action a_t from pi; for MVD also compute a+, a- with a common random number
         # (and, for a learned sigma, a_M = mu + sigma M, a_N = mu + sigma N).
         a = est.gaussian_action(mu, sigma, eps)
-        branches = []
-        if kind in est.MVD_KINDS:
-            branches.append(est.mvd_actions(mu, sigma, weib))
-            if learn:
-                branches.append(est.std_mvd_actions(mu, sigma, maxw))
+        mean_branches, std_branches = e.branch_actions(mu, sigma, a, noise, std_noise)
+        branches = [b for b in (mean_branches, std_branches) if b is not None]
         actions = jnp.concatenate([a[None], *branches])
         from_next = cfg.mvd_branch_state == "next"  # static: the authors' code, not Algorithm 2
-        if kind in est.MVD_KINDS and from_next:
+        if branches and from_next:
             # mvd_branch_state "next": a_t from s_t, then the branches (still mu(s_t) +- sigma W,
             # and mu(s_t) + sigma M, N) from s_{t+1}: a second vmapped env.step.
             executed = self.env.step(state, actions[:1])
@@ -318,7 +316,7 @@ class _Run:
         k_buf, k_next = k_all[:-1], k_all[-1]   # phi(s_j) . phi(s'), phi(s_t) . phi(s')
         v_next = w.values(rbf, CRITIC, g_next, k_buf)  # V(s_{t+1}) (and V(s+-)), old critic
         keep = self.continuation(cfg, nxt.done, t)
-        if kind in est.MVD_KINDS and from_next:   # the branches' own continuation
+        if branches and from_next:              # the branches' own continuation
             keep = jnp.concatenate([keep[:1], self.branch_continuation(cfg, nxt.done[1:], t)])
         q = nxt.reward + cfg.gamma * keep * v_next   # Q(s_t, a) = r + gamma V(s')
         delta = q[0] - v                        # TD error
@@ -326,27 +324,24 @@ class _Run:
         # Critic update: eta <- eta + eps delta grad_eta V(s_t).
         c_eta = _step_size(cfg.critic_lr, alive * delta, phi_norm, cfg.max_grad_norm)
 
-        # Actor update: theta <- theta + eps [d/dmu Q-estimate] grad_theta g(s_t, theta).
+        # Actor update: theta <- theta + eps [d/dmu Q-estimate] grad_theta g(s_t, theta):
+        # SF (Algorithm 1) (Q - V(s)) (a - mu) / sigma^2, MVD (Algorithm 2) c (Q+ - Q-),
+        # pathwise dQ/da at a_t (`jaxmvd.estimators`).
         branch_step = c_eta if cfg.critic_first else 0.0
-        if kind in est.SF_KINDS:                # Algorithm 1: (Q - V(s)) (a - mu) / sigma^2
-            signal = est.score_function(q[0], a, mu, sigma, v if kind == "sf" else 0.0)
-        elif kind in est.MVD_KINDS:             # Algorithm 2: c (Q+ - Q-)
-            q_branch = q[1:] + cfg.gamma * keep[1:] * branch_step * k_next[1:]
-            signal = est.measure_valued(q_branch[0], q_branch[1], sigma)
-        else:                                   # pathwise: dQ/da at a_t
+        q_branch = q[1:] + cfg.gamma * keep[1:] * branch_step * k_next[1:]
+        dq_da = None
+        if e.pathwise:
             value = lambda gn: (w.values(rbf, CRITIC, gn[None])[0]  # noqa: E731
                                 + branch_step * rbf.kernel(g, gn))
             origin = jax.tree.map(lambda x: x[0], nxt) if from_next else state  # s_{t+1} or s_t
-            signal = jax.grad(self.q_hat(cfg, rbf, value, origin, t,
-                                         self.branch_continuation))(a)
+            dq_da = jax.grad(self.q_hat(cfg, rbf, value, origin, t, self.branch_continuation))(a)
+        n_mean = 0 if mean_branches is None else mean_branches.shape[0]
+        baseline = v if e.uses_baseline else 0.0
+        signal = e.mean.signal(est.Values(q[0], q_branch[:n_mean], dq_da, baseline),
+                               mu, sigma, a, noise)
         if learn:                               # the same Q-hat's estimate of dQ/dsigma
-            if kind in est.SF_KINDS:            # (Q - V(s)) ((a - mu)^2 - sigma^2) / sigma^3
-                signal_sigma = est.score_function_std(q[0], a, mu, sigma,
-                                                      v if kind == "sf" else 0.0)
-            elif kind in est.MVD_KINDS:         # (Q_M - Q_N) / sigma
-                signal_sigma = est.measure_valued_std(q_branch[2], q_branch[3], sigma)
-            else:                               # dQ/da (a - mu) / sigma
-                signal_sigma = est.pathwise_std(signal, a, mu, sigma)
+            signal_sigma = e.std.signal(est.Values(q[0], q_branch[n_mean:], dq_da, baseline),
+                                        mu, sigma, a, std_noise)
         signal = signal * self.actor_scale(cfg, sigma)
         c_theta = _step_size(cfg.actor_lr, alive * signal, phi_norm, cfg.max_grad_norm)
         if learn:  # log sigma <- max(log sigma + lr sigma dQ/dsigma, log sigma_final), as sigma e^c
@@ -375,14 +370,15 @@ class _Run:
         t = jnp.arange(blocks * BLOCK)
         k_step = jax.vmap(lambda i: jax.random.fold_in(key, i))(t)
         k_act, k_mvd = jnp.moveaxis(jax.vmap(jax.random.split)(k_step), 1, 0)
-        coupled = cfg.estimator != "mvd-uncoupled"
         eps = jax.vmap(est.normal_noise)(k_act)
-        w = jax.vmap(lambda k: est.weibull_noise(k, coupled))(k_mvd)
-        maxw = None                             # (M, N) for a learned sigma's MVD only
-        if _learns_sigma(cfg) and cfg.estimator in est.MVD_KINDS:
-            maxw = jax.vmap(lambda k: est.maxwell_noise(jax.random.fold_in(k, 2), coupled))(k_step)
+        e = est.get(cfg.estimator)            # its own draws: the mean's from k_mvd, a learned
+        mean_noise = std_noise = None           # sigma's from fold_in(step key, 2)
+        if e.mean.noise:
+            mean_noise = jax.vmap(lambda k: e.mean.noise(k, ()))(k_mvd)
+        if _learns_sigma(cfg) and e.std.noise:
+            std_noise = jax.vmap(lambda k: e.std.noise(jax.random.fold_in(k, 2), ()))(k_step)
         xs = jax.tree.map(lambda x: x.reshape((blocks, BLOCK) + x.shape[1:]),
-                          (t, t % BLOCK, eps, w, maxw))
+                          (t, t % BLOCK, eps, mean_noise, std_noise))
 
         def block(carry):
             b, theta, eta, *rest = carry
