@@ -488,9 +488,11 @@ def train_cells(cfgs, seed: int, chunk_epochs=None, stream=None, prefix=lambda i
 
 
 def report_diverged(result, stream=None) -> None:
+    from jaxmvd.trainer import DIVERGENCE_BOUND
     for run in result.diverged_runs():
         print(f"warning: {cell_label(result.config)}: seed {run['seed']} repeat {run['repeat']} "
-              f"diverged (NaN or inf) in epoch {run['epoch'] + 1} of {result.config.epochs} "
+              f"diverged (NaN, inf or a return or weight beyond |x| > {DIVERGENCE_BOUND:g}) in "
+              f"epoch {run['epoch'] + 1} of {result.config.epochs} "
               f"(diverged_epoch={run['epoch']}); left out of the summary",
               file=stream or info_stream(), flush=True)
 

@@ -57,6 +57,18 @@ LANE = 8
 BLOCK = 8
 # Index of the actor's (theta) and the critic's (eta) weights in the BufferedWeights.
 ACTOR, CRITIC = 0, 1
+# A run has diverged once its return or any of its parameters is NaN, inf, or larger in magnitude
+# than this (MountainCar SF at actor_lr 1e-3 reaches returns near -1e31 while staying finite).
+DIVERGENCE_BOUND = 1e12
+
+
+def within_bound(*arrays):
+    """True where every entry of every array is finite and |x| <= DIVERGENCE_BOUND (a NaN fails
+    the comparison): the one divergence test of every trainer path."""
+    ok = jnp.bool_(True)
+    for x in jax.tree.leaves(arrays):
+        ok = ok & jnp.all(jnp.abs(x) <= DIVERGENCE_BOUND)
+    return ok
 
 
 # ----------------------------------------------------------------------------------------------
@@ -77,8 +89,8 @@ class Result:
     of as many estimates of dJ/dsigma (`gaussian_std_grad`, the unbiased d/dsigma, not the
     log-sigma step) at the same state and Q-hat as grad_variance; None when sigma is not
     learned.
-    diverged_epoch: (seed, repeat) -> first epoch with a NaN or inf in the weights or the
-    return, -1 if none. actor_weights, critic_weights: final theta and eta, (seed, repeat, F).
+    diverged_epoch: (seed, repeat) -> first epoch with a NaN, an inf or a value beyond
+    DIVERGENCE_BOUND (|x| > 1e12) in the weights (and log sigma) or the return, -1 if none. actor_weights, critic_weights: final theta and eta, (seed, repeat, F).
     timings: compile_seconds, run_seconds (wall), cpu_seconds (process CPU while running).
     """
 
@@ -118,6 +130,7 @@ class Result:
             reward_mean=float(mean), reward_ci95=float(half), last_epochs=int(min(last, epochs)),
             ci_units="seeds" if self.config.num_seeds > 1 else "repeats",
             num_runs=runs, diverged_runs=self.diverged_runs(),
+            divergence_bound=DIVERGENCE_BOUND,
             compile_seconds=self.timings["compile_seconds"],
             wall_seconds=self.timings["run_seconds"],
             cpu_seconds=self.timings["cpu_seconds"],
@@ -460,14 +473,14 @@ class _Run:
         theta, eta, sigma_end, ret, final = self.episode(cfg, rbf, sigma, theta, eta, state,
                                                          k_steps)
         eval_ret = self.evaluate(cfg, rbf, theta, k_eval)
-        finite = jnp.isfinite(ret) & jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(eta))
+        finite = within_bound(ret, theta, eta)
         # Named per-epoch outputs: each becomes a Result field of that name ("finite" becomes
         # diverged_epoch).
         out = dict(returns=ret, eval_returns=eval_ret, grad_variance=grad_var, finite=finite,
                    sigma=jnp.asarray(sigma, jnp.float32))
         if learn:
             log_sigma = jnp.log(sigma_end)
-            out.update(finite=finite & jnp.isfinite(log_sigma), sigma_grad_variance=sigma_grad_var)
+            out.update(finite=finite & within_bound(log_sigma), sigma_grad_variance=sigma_grad_var)
         return (theta, eta, log_sigma) + ((final,) if cfg.probe == "mixed" else ()), out
 
     def chunk(self, cfg, lane_values, run_keys, carry, epoch_ids):
