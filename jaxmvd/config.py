@@ -22,6 +22,11 @@ SIGMA_SCHEDULES = ("std", "variance", "learn")
 # looks (see Config's docstring; "current" and "frozen" are the paper's text).
 BRANCH_STATES = ("current", "next")
 PROBES = ("frozen", "mixed")
+# Parametrisations of the policy's mean and the critic (`jaxmvd.parametrisations`), and optax
+# optimisers (`jaxmvd.general`).
+PARAMETRISATIONS = ("rbf", "linear", "mlp")
+ACTIVATIONS = ("tanh", "relu")
+OPTIMIZERS = ("sgd", "adam", "rmsprop")
 # The weights of one run are two float32 tensors of rbf_per_dim ** obs_dim entries.
 MAX_WEIGHT_BYTES = 8 * 2**30
 
@@ -71,6 +76,17 @@ class Config:
       s_0 (the paper's description). "mixed": mu and V(s) from s_0, but the env stepped from
       the previous episode's last state (the authors' public code); the first epoch uses its
       own s_0. Training is the same under both: the probe updates nothing.
+    policy, critic: the parametrisation of the policy's mean and of the critic
+      (`jaxmvd.parametrisations`): "rbf" (the paper's, linear in the RBF grid), "linear"
+      (weights on the raw observation plus a bias) or "mlp" (`hidden` layer sizes, a tuple,
+      `activation` "tanh" or "relu"). Anything but rbf with sgd for both, or an env with more
+      than one action, trains on the general path (`jaxmvd.general`); rbf + sgd with one
+      action on the factorised fast path, the same updates.
+    actor_optimizer, critic_optimizer: "sgd" (the paper's updates), "adam" or "rmsprop"
+      (optax's, without their learning rate: actor_lr and critic_lr scale them and stay
+      leaves, so a sweep over them compiles once); max_grad_norm clips each step first
+      (optax.clip_by_global_norm). A learned sigma's log sigma steps with the actor's
+      optimiser at sigma_lr.
     switch_estimator, switch_epoch: None, or the estimator used from epoch switch_epoch on
       (epochs before it use `estimator`; the weights and a learned sigma carry over): the
       paper's Section 7 "start with a cheap SF, then switch to MVD".
@@ -100,6 +116,12 @@ class Config:
     switch_epoch: Optional[int] = field(default=None, metadata=STATIC)
     mvd_branch_state: str = field(default="current", metadata=STATIC)
     probe: str = field(default="frozen", metadata=STATIC)
+    policy: str = field(default="rbf", metadata=STATIC)
+    critic: str = field(default="rbf", metadata=STATIC)
+    hidden: tuple = field(default=(64, 64), metadata=STATIC)
+    activation: str = field(default="tanh", metadata=STATIC)
+    actor_optimizer: str = field(default="sgd", metadata=STATIC)
+    critic_optimizer: str = field(default="sgd", metadata=STATIC)
 
     @classmethod
     def paper(cls, env: str = "pendulum", estimator: str = "mvd", **overrides) -> "Config":
@@ -214,6 +236,32 @@ class Config:
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}={getattr(self, name)!r} must be True or False")
         self._validate_switch()
+        self._validate_general()
+
+    @property
+    def general(self) -> bool:
+        """Whether the config needs the general path (parametrisations other than rbf, or an
+        optimiser other than sgd); an env with several actions needs it too."""
+        return (self.policy, self.critic, self.actor_optimizer, self.critic_optimizer) != (
+            "rbf", "rbf", "sgd", "sgd")
+
+    def _validate_general(self) -> None:
+        for name in ("policy", "critic"):
+            if getattr(self, name) not in PARAMETRISATIONS:
+                raise ValueError(f"{name}={getattr(self, name)!r} is unknown; allowed: "
+                                 f"{', '.join(PARAMETRISATIONS)}")
+        for name in ("actor_optimizer", "critic_optimizer"):
+            if getattr(self, name) not in OPTIMIZERS:
+                raise ValueError(f"{name}={getattr(self, name)!r} is unknown; allowed: "
+                                 f"{', '.join(OPTIMIZERS)}")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation={self.activation!r} is unknown; allowed: "
+                             f"{', '.join(ACTIVATIONS)}")
+        hidden = self.hidden
+        if (not isinstance(hidden, tuple) or not hidden
+                or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in hidden)):
+            raise ValueError(f"hidden={hidden!r} must be a non-empty tuple of layer sizes >= 1, "
+                             "e.g. (64, 64)")
 
     def _validate_switch(self) -> None:
         kind, epoch = self.switch_estimator, self.switch_epoch

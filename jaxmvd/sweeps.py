@@ -33,8 +33,8 @@ from typing import Any, Callable, Optional
 import numpy as np
 
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
-from jaxmvd.trainer import (Result, _check_call, _execute, _make_result, _Run, _warn_if_one_core,
-                            check, run_keys)
+from jaxmvd.trainer import (Result, _check_call, _execute, _make_result, _warn_if_one_core,
+                            check, make_runner, run_keys)
 
 # The Config fields a sweep vmaps (pytree leaves) and those that change the program.
 LEAF_FIELDS = tuple(f.name for f in dataclasses.fields(Config) if not f.metadata.get("static"))
@@ -296,7 +296,7 @@ def sweep(cfg: Config, key, *, brax_env=None, chunk_epochs: Optional[int] = None
     total = sum(len(p[3]) for p in plans)
     results, timings, done = {}, dict(compile_seconds=0.0, run_seconds=0.0, cpu_seconds=0.0), 0
     for fixed, base, env, batches, size in plans:
-        runner = _Run(base, env)
+        runner = make_runner(base, env)
         n = base.num_runs
         keys = run_keys(key, base.num_seeds, base.num_repeats)
         for batch in batches:

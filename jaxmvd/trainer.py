@@ -88,7 +88,10 @@ class Result:
     value, or the learned sigma). sigma_grad_variance: with sigma_schedule="learn", the variance
     of as many estimates of dJ/dsigma (`gaussian_std_grad`, the unbiased d/dsigma, not the
     log-sigma step) at the same state and Q-hat as grad_variance; None when sigma is not
-    learned.
+    learned. With D > 1 actions (the general path) grad_variance and sigma_grad_variance are
+    summed over the action coordinates, grad_variance_per_action (seed, repeat, epoch, D) holds
+    each coordinate's, and sigma is (seed, repeat, epoch, D); grad_variance_per_action is None
+    on the fast path.
     diverged_epoch: (seed, repeat) -> first epoch with a NaN, an inf or a value beyond
     DIVERGENCE_BOUND (|x| > 1e12) in the weights (and log sigma) or the return, -1 if none. actor_weights, critic_weights: final theta and eta, (seed, repeat, F).
     timings: compile_seconds, run_seconds (wall), cpu_seconds (process CPU while running).
@@ -105,6 +108,7 @@ class Result:
     env_info: dict
     sigma: Optional[np.ndarray] = None
     sigma_grad_variance: Optional[np.ndarray] = None
+    grad_variance_per_action: Optional[np.ndarray] = None
 
     @property
     def diverged(self) -> bool:
@@ -150,13 +154,19 @@ class Result:
 # ----------------------------------------------------------------------------------------------
 # Set-up: what the env says of itself, and checks that run before anything is compiled
 # ----------------------------------------------------------------------------------------------
+def uses_general_path(cfg: Config, env) -> bool:
+    """The general path (`jaxmvd.general`) for parametrisations other than rbf, optimisers other
+    than sgd, or more than one action; else the factorised fast path (`_Run`)."""
+    return cfg.general or int(env.action_size) != 1
+
+
 def _env_spec(env, cfg: Config):
     base = getattr(env, "unwrapped", env)
     if not all(hasattr(env, name) for name in ("reset", "step", "action_size")):
         raise ValueError(f"env={type(env).__name__} is not a brax Env: it needs reset, step and "
                          "action_size")
-    if env.action_size != 1:
-        raise ValueError(f"env action_size={env.action_size}; the Gaussian policy here needs 1")
+    if uses_general_path(cfg, env):
+        return _general_spec(env, cfg)
     low = getattr(base, "observation_low", None)
     high = getattr(base, "observation_high", None)
     if low is None or high is None:
@@ -180,6 +190,60 @@ def _env_spec(env, cfg: Config):
                          f"vector ({weight_bytes / 2**30:.1f} GiB for {cfg.num_runs} runs); "
                          f"at most {MAX_WEIGHT_BYTES / 2**30:.0f} GiB is allowed")
     return low, high, int(length)
+
+
+def _general_spec(env, cfg: Config):
+    """The general path's checks: bounds only where an rbf parametrisation needs them, the
+    parameters (and optimiser states) of the chosen parametrisations within MAX_WEIGHT_BYTES."""
+    from jaxmvd import parametrisations
+    from jaxmvd.general import STATE_PER_PARAM
+    base = getattr(env, "unwrapped", env)
+    action_dim = int(env.action_size)
+    if action_dim < 1:
+        raise ValueError(f"env action_size={action_dim}; the Gaussian policy needs at least 1")
+    obs_dim = getattr(env, "observation_size", None)
+    if not isinstance(obs_dim, (int, np.integer)) or obs_dim < 1:
+        raise ValueError(f"env {type(base).__name__} has observation_size={obs_dim!r}; the "
+                         "general path needs a vector observation")
+    if cfg.mvd_branch_state != "current":
+        raise ValueError(f"mvd_branch_state={cfg.mvd_branch_state!r} is the fast path's only "
+                         f"(policy=critic='rbf', sgd, one action); use 'current' with "
+                         f"policy={cfg.policy!r}")
+    low = getattr(base, "observation_low", None)
+    high = getattr(base, "observation_high", None)
+    if low is not None and high is not None:
+        low, high = np.asarray(low, np.float32), np.asarray(high, np.float32)
+        if low.shape != (obs_dim,) or high.shape != (obs_dim,) or not np.all(
+                np.isfinite(low) & np.isfinite(high) & (high > low)):
+            low = high = None
+    else:
+        low = high = None
+    for what, name, out in (("policy", cfg.policy, action_dim), ("critic", cfg.critic, 1)):
+        parametrisations.check(name, what, cfg, int(obs_dim), low, high)
+    length = cfg.episode_length
+    if length is None:
+        length = getattr(base, "max_episode_steps", None)
+        if length is None:
+            raise ValueError(f"env {type(base).__name__} has no max_episode_steps; "
+                             "set episode_length")
+    floats = sum(parametrisations.num_params(name, cfg, int(obs_dim), out)
+                 * (1 + STATE_PER_PARAM[opt])
+                 for name, out, opt in ((cfg.policy, action_dim, cfg.actor_optimizer),
+                                        (cfg.critic, 1, cfg.critic_optimizer)))
+    weight_bytes = 4 * floats * cfg.num_runs
+    if weight_bytes > MAX_WEIGHT_BYTES:
+        raise ValueError(f"policy={cfg.policy!r}, critic={cfg.critic!r} hold {floats} floats per "
+                         f"run with their optimiser states ({weight_bytes / 2**30:.1f} GiB for "
+                         f"{cfg.num_runs} runs); at most {MAX_WEIGHT_BYTES / 2**30:.0f} GiB")
+    return low, high, int(length)
+
+
+def make_runner(cfg: Config, env) -> "_Run":
+    """The per-run program for cfg on env: the fast path `_Run`, or `jaxmvd.general.GeneralRun`."""
+    if uses_general_path(cfg, env):
+        from jaxmvd.general import GeneralRun
+        return GeneralRun(cfg, env, _env_spec(env, cfg))
+    return _Run(cfg, env)
 
 
 def check(cfg: Config, env=None):
@@ -447,9 +511,19 @@ class _Run:
                                           (0, self.env.reset(key), zero + 1.0, zero))
         return ret
 
-    def initial_carry(self, cfg, theta, eta, log_sigma, run_keys):
+    def feature_count(self, cfg):
+        """The RBF features per weight vector (the Result's env_info)."""
+        return self.rbf(cfg).num_features
+
+    def weights(self, cfg, theta):
+        """(N, F) NumPy: the lanes' weights without the padding."""
+        return np.asarray(self.rbf(cfg).unpad(theta))
+
+    def initial_carry(self, cfg, log_sigma, run_keys):
         """What `epoch` carries: (theta, eta, log sigma), and under probe "mixed" the previous
-        episode's last State (a placeholder before the first epoch, which uses its own s_0)."""
+        episode's last State (a placeholder before the first epoch, which uses its own s_0).
+        The weights start at zero."""
+        theta = eta = np.zeros((len(run_keys),) + self.rbf(cfg).shape, np.float32)
         if cfg.probe == "mixed":
             return theta, eta, log_sigma, jax.vmap(self.env.reset)(run_keys)
         return theta, eta, log_sigma
@@ -601,7 +675,8 @@ def _env_key(env, spec):
         ident = env
     except TypeError:
         ident = ("id", id(env))
-    return ident, low.tobytes(), high.tobytes(), length
+    bounds = tuple(None if x is None else x.tobytes() for x in (low, high))
+    return (ident,) + bounds + (length,)
 
 
 def _place_inputs(mesh, *inputs):
@@ -647,8 +722,8 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
     keys: (N,) run keys, one per lane. lane_values: Config leaf name -> (N,) values, one per lane
     (a sweep's points, cfg.num_runs lanes each); the other leaves are cfg's. group_lanes: the
     most lanes of a group (default: `_lane_layout`'s choice). Returns (outs, theta,
-    eta, timings): outs maps each of `_Run.epoch`'s output names to an (N, epochs) NumPy array,
-    theta and eta are the final weights (N, *rbf.shape).
+    eta, timings): outs maps each of `_Run.epoch`'s output names to an (N, epochs, ...) NumPy
+    array, theta and eta are the final weights (N, F), flattened (`runner.weights`).
     """
     lane_values = {k: _canonical(k, v) for k, v in (lane_values or {}).items()}
     n = keys.shape[0]
@@ -656,18 +731,16 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
     devices = tuple(jax.devices() if devices is None else devices)
     mesh = Mesh(np.array(devices), ("runs",))
     n_pad, groups = _lane_layout(n, cfg.num_runs, len(devices), group_lanes)
-    rbf = runner.rbf(cfg)
     if n_pad > n:  # padding lanes: more keys from the same root, the last lane's values
         keys = jnp.concatenate([keys, jax.random.split(keys[-1], n_pad - n)])
         lane_values = {k: np.concatenate([v, np.repeat(v[-1:], n_pad - n)])
                        for k, v in lane_values.items()}
-    zeros = np.zeros((n_pad,) + rbf.shape, np.float32)  # the weights start at zero
     # log sigma starts at log(sigma_init), the lane's own where a sweep varies it (it is only
     # carried through when sigma follows a schedule)
     sigma_init = lane_values.get("sigma_init", np.full(n_pad, cfg.sigma_init, np.float32))
     log_sigma = np.log(np.asarray(sigma_init, np.float64)).astype(np.float32)
     # host values, computed alike on every process
-    carry = jax.tree.map(np.asarray, runner.initial_carry(cfg, zeros, zeros, log_sigma, keys))
+    carry = jax.tree.map(np.asarray, runner.initial_carry(cfg, log_sigma, keys))
     lane_values, keys, carry = _place_inputs(mesh, lane_values, keys, carry)
 
     runs, everywhere = NamedSharding(mesh, P("runs")), NamedSharding(mesh, P())
@@ -678,7 +751,8 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
                  in_shardings=(everywhere,) + (runs,) * 3 + (everywhere,),
                  out_shardings=runs)
     lanes = (tuple(sorted((k, v.dtype) for k, v in lane_values.items())),
-             _env_key(env, (runner.low, runner.high, runner.length)), n_pad, groups, devices)
+             _env_key(env, (runner.low, runner.high, runner.length)), n_pad, groups, devices,
+             type(runner))
     compile_s, outs, wall, cpu = 0.0, [], 0.0, 0.0
     for start, size, phase in _chunks(cfg, chunk):  # a switch's phases: one program each
         args = _leaf_args(phase)
@@ -706,7 +780,7 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
                           elapsed=wall + compile_s, compile_seconds=compile_s, run_seconds=wall,
                           mean_return=float(finite.mean()) if finite.size else math.nan))
     outs = {name: np.concatenate([o[name] for o in outs], axis=1)[:n] for name in outs[0]}
-    theta, eta = _fetch_outputs(carry[:2])
+    theta, eta = (runner.weights(cfg, w) for w in _fetch_outputs(carry[:2]))
     # With several processes: the slowest process's wall time, the CPU time of all of them.
     timings = distributed.combine_timings(dict(compile_seconds=compile_s, run_seconds=wall,
                                                cpu_seconds=cpu), runs)
@@ -719,18 +793,18 @@ def _make_result(cfg: Config, outs: dict, theta, eta, timings: dict, runner: "_R
     s, r = cfg.num_seeds, cfg.num_repeats
     outs = dict(outs)
     bad = ~outs.pop("finite")
-    rbf = runner.rbf(cfg)
     base = getattr(env, "unwrapped", env)
+    low, high = (None if x is None else x.tolist() for x in (runner.low, runner.high))
     return Result(
         config=cfg,
-        **{name: x.reshape(s, r, -1) for name, x in outs.items()},
-        actor_weights=np.asarray(rbf.unpad(theta)).reshape(s, r, -1),
-        critic_weights=np.asarray(rbf.unpad(eta)).reshape(s, r, -1),
+        **{name: x.reshape((s, r) + x.shape[1:]) for name, x in outs.items()},
+        actor_weights=np.asarray(theta).reshape(s, r, -1),
+        critic_weights=np.asarray(eta).reshape(s, r, -1),
         diverged_epoch=np.where(bad.any(axis=1), bad.argmax(axis=1), -1).reshape(s, r),
         timings=dict(timings),
         env_info=dict(name=type(base).__name__, episode_length=runner.length,
-                      observation_low=runner.low.tolist(), observation_high=runner.high.tolist(),
-                      num_features=rbf.num_features),
+                      observation_low=low, observation_high=high,
+                      num_features=runner.feature_count(cfg)),
     )
 
 
@@ -769,7 +843,7 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     env = check(cfg, env)
     _check_call(key, chunk_epochs, devices)
     _warn_if_one_core(devices)
-    runner = _Run(cfg, env)
+    runner = make_runner(cfg, env)
     keys = run_keys(key, cfg.num_seeds, cfg.num_repeats)
     outs, theta, eta, timings = _execute(cfg, keys, env, runner, devices=devices,
                                          chunk=chunk_epochs, callback=callback)
