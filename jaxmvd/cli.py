@@ -22,7 +22,8 @@ import warnings
 from pathlib import Path
 
 from jaxmvd import distributed
-from jaxmvd.config import BRANCH_STATES, PROBES, SIGMA_SCHEDULES, Config
+from jaxmvd.config import (ACTIVATIONS, BRANCH_STATES, OPTIMIZERS, PARAMETRISATIONS, PROBES,
+                           SIGMA_SCHEDULES, Config)
 from jaxmvd.distributed import DEFAULT_AUTO_TIMEOUT, DEFAULT_TIMEOUT, parse_address
 from jaxmvd.estimators import ESTIMATORS, check_kind
 from jaxmvd.plots import plural, runs_text
@@ -62,10 +63,24 @@ FIELD_HELP = {
                         "(Algorithm 2) or 'next' = s_{t+1} (the authors' code); not for SF",
     "probe": "variance probe: 'frozen' = everything at the epoch's first state (the paper) or "
              "'mixed' = env stepped from the previous episode's last state (the authors' code)",
+    "policy": "parametrisation of the policy's mean: 'rbf' (the paper's), 'linear' (raw "
+              "observation plus bias) or 'mlp' (--hidden, --activation)",
+    "critic": "parametrisation of the critic V(s): 'rbf', 'linear' or 'mlp'",
+    "hidden": "the MLP's hidden layer sizes, e.g. 64,64 (in a sweep: 64x64,32 sweeps two "
+              "shapes)",
+    "activation": "the MLP's activation",
+    "actor_optimizer": "optax optimiser of the actor (and of a learned log sigma), scaled by "
+                       "--actor-lr",
+    "critic_optimizer": "optax optimiser of the critic, scaled by --critic-lr",
 }
 # str fields with a fixed set of values: the flag offers exactly these
 CHOICES = {"sigma_schedule": SIGMA_SCHEDULES, "mvd_branch_state": BRANCH_STATES,
            "probe": PROBES}
+# the general path's fields (`jaxmvd.general`): str choices, and the MLP's layer sizes
+GENERAL_CHOICES = {"policy": PARAMETRISATIONS, "critic": PARAMETRISATIONS,
+                   "activation": ACTIVATIONS, "actor_optimizer": OPTIMIZERS,
+                   "critic_optimizer": OPTIMIZERS}
+CHOICES.update(GENERAL_CHOICES)
 TARGET_CHUNKS = 50        # jitted chunks per cell: a chunk costs one dispatch, nothing more
 PROGRESS_SECONDS = 2.0    # at most one progress line this often (the first and last always)
 EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
@@ -140,6 +155,8 @@ def _show(value) -> str:
     """A default as it is typed on the command line: none, true, 0.0001."""
     if value is None or isinstance(value, bool):
         return str(value).lower()
+    if isinstance(value, tuple):  # hidden
+        return ",".join(map(str, value))
     return str(value)
 
 
@@ -157,6 +174,22 @@ def _choice(choices):
             raise argparse.ArgumentTypeError(f"{text!r} is not one of {', '.join(choices)}")
         return text
     return parse
+
+
+def parse_hidden(text: str, sep: str = ",") -> tuple:
+    """'64,64' (or '64x64') -> (64, 64): the MLP's hidden layer sizes, each >= 1."""
+    try:
+        sizes = tuple(int(x) for x in text.replace("x", sep).split(sep))
+        assert sizes and all(n >= 1 for n in sizes)
+    except (ValueError, AssertionError):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} must be layer sizes >= 1 separated by {sep!r}, e.g. 64{sep}64") from None
+    return sizes
+
+
+def _parse_hidden_list(text: str) -> tuple:
+    """A sweep's hidden axis: '64x64,32' -> ((64, 64), (32,))."""
+    return tuple(parse_hidden(item, "x") for item in text.split(","))
 
 
 def _comma_list(parse):
@@ -200,6 +233,12 @@ def add_config_flags(parser: argparse.ArgumentParser, exclude=(), lists: bool = 
                     parse, meta = _choice(envs.NAMES), "NAME"
                 elif f.name == "sigma_schedule":
                     parse, meta = _choice(SIGMA_SCHEDULES), "NAME"
+                elif f.name in GENERAL_CHOICES:
+                    parse, meta = _choice(GENERAL_CHOICES[f.name]), "NAME"
+                elif f.name == "hidden":
+                    group.add_argument(flag_of(f.name), type=_parse_hidden_list,
+                                       metavar="NxN[,NxN...]", **kw)
+                    continue
                 elif base is bool:
                     parse, meta = _parse_bool, "BOOL"
                 else:
@@ -218,6 +257,8 @@ def add_config_flags(parser: argparse.ArgumentParser, exclude=(), lists: bool = 
             kw["help"] += f"; one of {', '.join(envs.NAMES)}"
         elif f.name in CHOICES:
             kw.update(choices=CHOICES[f.name])
+        elif f.name == "hidden":
+            kw.update(type=parse_hidden, metavar="N[,N...]")
         elif base is bool:
             kw.update(action=argparse.BooleanOptionalAction)
         elif base in (int, float):

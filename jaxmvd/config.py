@@ -123,6 +123,10 @@ class Config:
     actor_optimizer: str = field(default="sgd", metadata=STATIC)
     critic_optimizer: str = field(default="sgd", metadata=STATIC)
 
+    def __post_init__(self):
+        if isinstance(self.hidden, list):  # e.g. read back from a config.json
+            object.__setattr__(self, "hidden", tuple(self.hidden))
+
     @classmethod
     def paper(cls, env: str = "pendulum", estimator: str = "mvd", **overrides) -> "Config":
         """The settings that reproduce the paper's Table 2 (10 seeds x 3 repeats x 500 epochs).

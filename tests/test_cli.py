@@ -532,3 +532,39 @@ def test_compile_cache_flag_and_variable_turn_it_off(tmp_path):
             os.environ.pop("XDG_CACHE_HOME", None)
         else:
             os.environ["XDG_CACHE_HOME"] = before
+
+
+def test_run_with_an_mlp_policy_and_adam_writes_the_folder(tmp_path):
+    out = tmp_path / "out"
+    proc = cli("jaxmvd.run", "--env", "pendulum", "--estimator", "mvd", "--policy", "mlp",
+               "--hidden", "8,8", "--actor-optimizer", "adam", "--critic", "linear", *TINY,
+               "--epochs", 2, "--out", out, cwd=tmp_path, timeout=240)
+    assert proc.returncode == 0, proc.stderr
+    assert_no_traceback(proc.stderr)
+    assert sorted(p.name for p in out.iterdir()) == [
+        "config.json", "grad_variance.png", "results.npz", "returns.png", "summary.json"]
+    c = json.loads((out / "config.json").read_text())["configs"]["mvd"]
+    assert (c["policy"], c["hidden"], c["actor_optimizer"], c["critic"]) == (
+        "mlp", [8, 8], "adam", "linear")
+    assert Config(**c).hidden == (8, 8)
+    with np.load(out / "results.npz") as data:
+        assert data["actor_weights"].shape == (2, 1, 3 * 8 + 8 + 8 * 8 + 8 + 8 + 1)
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["--policy", "cnn"], "--policy"),
+    (["--hidden", "64,0"], "--hidden"),
+    (["--actor-optimizer", "adamw"], "--actor-optimizer"),
+    (["--activation", "gelu"], "--activation"),
+])
+def test_general_flags_usage_errors(tmp_path, argv, flag):
+    proc = cli("jaxmvd.run", *argv, "--epochs", 2, cwd=tmp_path)
+    assert proc.returncode == 2 and flag in proc.stderr
+    assert_no_traceback(proc.stderr)
+    assert len(proc.stderr.strip().splitlines()) <= 2
+
+
+def test_sweep_parses_the_general_axes():
+    from jaxmvd.cli import _parse_hidden_list, parse_hidden
+    assert parse_hidden("64,64") == (64, 64) and parse_hidden("64x32") == (64, 32)
+    assert _parse_hidden_list("64x64,32") == ((64, 64), (32,))
