@@ -22,6 +22,10 @@ The trainer sees the environment only through brax's `Env` interface (`reset`, `
 scaling) and `max_episode_steps` (the default episode length); `reset_to` is not needed, since a
 brax `State` is a value and stepping it twice is branching.
 
+Parametrisations other than rbf, optax optimisers other than sgd and envs with several actions
+train on the general path (`jaxmvd.general.GeneralRun`, `make_runner` picks it), a second
+per-run program for the same executor; this module's `_Run` is its factorised fast special case.
+
 `train` and `jaxmvd.sweep` run through one executor, `_execute`: lanes (runs, and for a sweep
 points x runs with one Config leaf value per lane), placed on the devices by `_place_inputs`,
 their outputs fetched by `_fetch_outputs`. Compiled executables are kept in `_COMPILED`, keyed
@@ -144,7 +148,9 @@ class Result:
                                                              np.nan))) if ok.any() else math.nan,
         )
         if self.sigma_grad_variance is not None:  # sigma learned
-            final = per_unit(self.sigma[..., -1:], ok)[..., 0]
+            last_sigma = self.sigma[:, :, -1]   # (seed, repeat), or (..., D): their mean
+            last_sigma = last_sigma.mean(axis=-1) if last_sigma.ndim == 3 else last_sigma
+            final = per_unit(last_sigma[..., None], ok)[..., 0]
             out["sigma_last_epoch_mean"], out["sigma_last_epoch_ci95"] = map(float, t_ci95(final))
             out["sigma_grad_variance_median"] = float(np.nanmedian(np.where(
                 ok[..., None], self.sigma_grad_variance, np.nan))) if ok.any() else math.nan

@@ -99,6 +99,8 @@ def test_learned_sigma_per_action_dimension():
     assert res.sigma.shape == (1, 2, 5, 2) and np.all(res.sigma >= cfg.sigma_final - 1e-6)
     assert res.sigma_grad_variance.shape == (1, 2, 5)
     assert not np.allclose(res.sigma[..., 0], res.sigma[..., 1])  # each dimension its own
+    s = res.summary()
+    np.testing.assert_allclose(s["sigma_last_epoch_mean"], res.sigma[:, :, -1].mean(), rtol=1e-5)
 
 
 @pytest.mark.parametrize("kwargs, words", [
