@@ -9,7 +9,10 @@ This package knows nothing of the trainer.
 """
 from __future__ import annotations
 
+import functools
+
 from envs._base import ClassicControlEnv, Env, State
+from envs.lqr import LQR
 from envs.mountain_car import MountainCar, MountainCarParams
 from envs.pendulum import Pendulum, PendulumParams, PendulumV0
 
@@ -17,6 +20,7 @@ _REGISTRY = {
     "pendulum": Pendulum, "Pendulum-v1": Pendulum,
     "pendulum-v0": PendulumV0, "Pendulum-v0": PendulumV0,
     "mountaincar": MountainCar, "MountainCarContinuous-v0": MountainCar,
+    "lqr-1d": functools.partial(LQR.preset, "1d"), "lqr-4x2": functools.partial(LQR.preset, "4x2"),
 }
 NAMES = tuple(_REGISTRY)
 
