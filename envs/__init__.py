@@ -4,6 +4,8 @@
 >>> env = envs.make("pendulum")          # gymnasium's Pendulum-v1
 >>> state = env.reset_to(jnp.array([3.0, 0.0]))
 >>> state = env.step(state, jnp.array([1.0]))
+>>> envs.make("lqr-4x2").exact_gradient(K, b, sigma, 0.99)   # envs/lqr.py
+>>> envs.make("gymnax:Reacher-misc")     # any gymnax or brax id: envs/adapters.py
 
 This package knows nothing of the trainer.
 """
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import functools
 
+from envs import adapters
 from envs._base import ClassicControlEnv, Env, State
 from envs.lqr import LQR
 from envs.mountain_car import MountainCar, MountainCarParams
@@ -23,12 +26,32 @@ _REGISTRY = {
     "lqr-1d": functools.partial(LQR.preset, "1d"), "lqr-4x2": functools.partial(LQR.preset, "4x2"),
 }
 NAMES = tuple(_REGISTRY)
+# Besides NAMES: "gymnax:ID" and "brax:ID" for any id those libraries register (envs/adapters.py).
+PREFIXES = adapters.PREFIXES
 
 
-def make(name: str, **params) -> ClassicControlEnv:
-    """The environment registered as `name`, with physical constants overridden by `params`."""
+def is_name(name) -> bool:
+    """Whether `name` is one of NAMES or has the form "gymnax:ID" / "brax:ID" (the id itself
+    is checked by `make`, which imports the library)."""
+    return name in _REGISTRY or adapters.is_adapter_id(name)
+
+
+def check_name(name) -> None:
+    """A one-line ValueError unless `is_name(name)`."""
+    if not is_name(name):
+        raise ValueError(f"unknown env {name!r}; allowed: {', '.join(NAMES)}, or gymnax:ID / "
+                         "brax:ID with ID in gymnax.registered_envs / brax.envs "
+                         f"(gymnax: {adapters.EXTRA})")
+
+
+def make(name: str, **params) -> Env:
+    """The environment registered as `name`, with its parameters (physical constants, LQR
+    matrices, gymnax EnvParams fields, brax constructor arguments) overridden by `params`."""
+    if adapters.is_adapter_id(name):
+        return adapters.make(name, **params)
     if name not in _REGISTRY:
-        raise ValueError(f"unknown environment {name!r}; valid names: {', '.join(NAMES)}")
+        raise ValueError(f"unknown environment {name!r}; valid names: {', '.join(NAMES)}, or "
+                         f"gymnax:ID / brax:ID (gymnax: {adapters.EXTRA})")
     return _REGISTRY[name](**params)
 
 
@@ -40,5 +63,5 @@ def _register_with_brax() -> None:
 
 _register_with_brax()
 
-__all__ = ["make", "NAMES", "Env", "State", "ClassicControlEnv", "Pendulum", "PendulumV0",
+__all__ = ["make", "NAMES", "PREFIXES", "is_name", "check_name", "LQR", "Env", "State", "ClassicControlEnv", "Pendulum", "PendulumV0",
            "PendulumParams", "MountainCar", "MountainCarParams"]

@@ -159,6 +159,17 @@ def _choice(choices):
     return parse
 
 
+def _env_name(text):
+    """An env name: one of envs.NAMES or "gymnax:ID" / "brax:ID" (the id is checked when the
+    env is made, before anything compiles)."""
+    import envs
+    try:
+        envs.check_name(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return text
+
+
 def _comma_list(parse):
     """A flag's value as a comma list of values, each parsed by `parse`: a tuple."""
     def parse_list(text):
@@ -197,7 +208,7 @@ def add_config_flags(parser: argparse.ArgumentParser, exclude=(), lists: bool = 
                 kw.update(type=parse_estimators, metavar="KIND[,KIND...]")
             else:
                 if f.name == "env":
-                    parse, meta = _choice(envs.NAMES), "NAME"
+                    parse, meta = _env_name, "NAME"
                 elif f.name == "sigma_schedule":
                     parse, meta = _choice(SIGMA_SCHEDULES), "NAME"
                 elif base is bool:
@@ -214,8 +225,9 @@ def add_config_flags(parser: argparse.ArgumentParser, exclude=(), lists: bool = 
         elif f.name == "switch_estimator":
             kw.update(type=_optional(parse_estimator), metavar="KIND|none")
         elif f.name == "env":
-            kw.update(choices=envs.NAMES, metavar="NAME")
-            kw["help"] += f"; one of {', '.join(envs.NAMES)}"
+            kw.update(type=_env_name, metavar="NAME")
+            kw["help"] += (f"; one of {', '.join(envs.NAMES)}, or gymnax:ID / brax:ID for any "
+                           "id gymnax or brax registers")
         elif f.name in CHOICES:
             kw.update(choices=CHOICES[f.name])
         elif base is bool:
@@ -362,6 +374,7 @@ def check_out(path) -> Path:
 
 def default_out(*parts) -> Path:
     stamp = time.strftime("%Y%m%d-%H%M%S")
+    parts = [str(p).replace(":", "_") for p in parts]   # "gymnax:Reacher-misc": no ':' in paths
     base = Path("runs") / "-".join([*parts, stamp])
     path, i = base, 2
     while path.exists():

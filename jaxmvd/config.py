@@ -29,7 +29,7 @@ MAX_WEIGHT_BYTES = 8 * 2**30
 class Config:
     """Hyperparameters of one experiment cell; defaults follow the paper's Table 1 and Algorithms.
 
-    env: an `envs.make` name. estimator: one of `jaxmvd.estimators.ESTIMATORS`.
+    env: an `envs.make` name (`envs.NAMES`, or "gymnax:ID" / "brax:ID"). estimator: one of `jaxmvd.estimators.ESTIMATORS`.
     num_seeds x num_repeats independent runs (keys: `fold_in(fold_in(key, seed), repeat)`).
     epochs: training episodes. episode_length: None = the env's registered time limit.
     max_grad_norm: None, or clip each actor and critic update to this global norm (optax's
@@ -183,8 +183,7 @@ class Config:
         """Raise ValueError naming the first bad value; cheap, runs before anything is compiled."""
         import envs  # the registry of names
 
-        if self.env not in envs.NAMES:
-            raise ValueError(f"unknown env {self.env!r}; allowed: {', '.join(envs.NAMES)}")
+        envs.check_name(self.env)
         check_kind(self.estimator)
         for name in ("num_seeds", "num_repeats", "epochs", "rbf_per_dim"):
             _check_int(name, getattr(self, name), 1)
