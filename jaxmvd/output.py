@@ -11,15 +11,19 @@ with one environment's results (one `Result` per estimator):
 - results.npz: per estimator returns, eval_returns, grad_variance, sigma (num_seeds,
   num_repeats, epochs; sigma is the policy's std at the start of each epoch), diverged_epoch
   (num_seeds, num_repeats; -1 = never), actor_weights and critic_weights (num_seeds,
-  num_repeats, F), sigma_grad_variance (as grad_variance; only where sigma is learned), and
+  num_repeats, F), sigma_grad_variance (as grad_variance; only where sigma is learned),
+  grad_snr and unbiased_grad_variance (as grad_variance: the probe's |mean| / std, and the
+  variance of its estimates with c where the MVD signal leaves c out), and
   `estimators` (their names). With one estimator the arrays have these plain names; with
   several, each name is prefixed by the estimator, "sf/returns", "mvd/returns", ...
   `load_results(folder)` reads either layout.
 - summary.json: `Result.summary()` (reward_mean, reward_ci95, cpu_seconds_per_epoch,
   wall_seconds, compile_seconds, diverged_runs, ...), NaN written as null; with several
   estimators, {estimator: summary}.
-- returns.png, grad_variance.png: `jaxmvd.plots`; where sigma is learned, returns.png has the
-  learned sigma per epoch in a second panel beside the returns, and sigma_grad_variance.png.
+- returns.png, grad_variance.png, grad_snr.png: `jaxmvd.plots`; where sigma is learned,
+  returns.png has the learned sigma per epoch in a second panel beside the returns, and
+  sigma_grad_variance.png; where an MVD signal leaves c out (mvd_constant=False),
+  unbiased_grad_variance.png.
 """
 from __future__ import annotations
 
@@ -41,7 +45,8 @@ from jaxmvd import plots
 ARRAYS = ("returns", "eval_returns", "grad_variance", "diverged_epoch", "actor_weights",
           "critic_weights")
 # Written where the Result has them: sigma (every train() Result), sigma_grad_variance (learned).
-OPTIONAL_ARRAYS = ("sigma", "sigma_grad_variance")
+# grad_snr and unbiased_grad_variance: every train() Result since they were added.
+OPTIONAL_ARRAYS = ("sigma", "sigma_grad_variance", "grad_snr", "unbiased_grad_variance")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -154,6 +159,10 @@ def write_run(folder, results: Sequence, *, seed: int, command=None) -> None:
     plots.plot_grad_variance(results, folder / "grad_variance.png")
     if any(plots.learns_sigma(r) for r in results):
         plots.plot_sigma_grad_variance(results, folder / "sigma_grad_variance.png")
+    if any(getattr(r, "grad_snr", None) is not None for r in results):
+        plots.plot_grad_snr(results, folder / "grad_snr.png")
+    if any(plots.differs_from_signal(r) for r in results):
+        plots.plot_unbiased_grad_variance(results, folder / "unbiased_grad_variance.png")
 
 
 def _axis_array(values) -> np.ndarray:

@@ -210,6 +210,41 @@ def plot_sigma_grad_variance(results: Sequence, path, *, title=None) -> None:
     _save(fig, path)
 
 
+def plot_grad_snr(results: Sequence, path, *, title=None) -> None:
+    """The variance probe's signal-to-noise ratio |mean| / std of its dJ/dmu estimates per
+    epoch (`Result.grad_snr`), drawn as `plot_grad_variance` draws the variance (log axis,
+    geometric mean and its 95% CI)."""
+    fig, ax = plt.subplots(figsize=FIGSIZE)
+    draw_log_variance(results, ax, "grad_snr", title=title)
+    cfg = results[0].config
+    ax.set_title(title or f"{env_label(cfg.env)}: signal-to-noise ratio of the gradient "
+                          f"estimator\n{runs_text(cfg)}", fontsize="medium")
+    ax.set_ylabel(f"|mean| / std of dJ/dμ ({cfg.grad_variance_samples} estimates)")
+    _save(fig, path)
+
+
+def plot_unbiased_grad_variance(results: Sequence, path, *, title=None) -> None:
+    """As `plot_grad_variance`, for the variance of the unbiased estimates of dJ/dmu
+    (`Result.unbiased_grad_variance`: with c, where an MVD signal leaves it out)."""
+    fig, ax = plt.subplots(figsize=FIGSIZE)
+    draw_log_variance(results, ax, "unbiased_grad_variance", title=title)
+    cfg = results[0].config
+    ax.set_title(title or f"{env_label(cfg.env)}: variance of the unbiased dJ/dμ estimates "
+                          f"(with c)\n{runs_text(cfg)}", fontsize="medium")
+    ax.set_ylabel(f"variance of dJ/dμ, with c ({cfg.grad_variance_samples} estimates)")
+    _save(fig, path)
+
+
+def differs_from_signal(result) -> bool:
+    """Whether the unbiased estimates' variance differs from grad_variance (the logged signal):
+    an MVD estimator whose signal leaves c out (mvd_constant=False)."""
+    from jaxmvd.estimators import MVD_KINDS
+    cfg = result.config
+    kinds = {cfg.estimator, cfg.switch_estimator} - {None}
+    return (getattr(result, "unbiased_grad_variance", None) is not None
+            and not cfg.mvd_constant and bool(kinds & set(MVD_KINDS)))
+
+
 def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, title=None,
                       labels=None) -> None:
     """The variance per epoch of `attr` ("grad_variance": dJ/dmu, "sigma_grad_variance":
@@ -384,7 +419,8 @@ def plot_sensitivity(result, path, *, last: int = 100, title=None) -> None:
     _save(fig, path)
 
 
-__all__ = ["plot_returns", "plot_grad_variance", "plot_sigma_grad_variance", "plot_sensitivity",
+__all__ = ["plot_returns", "plot_grad_variance", "plot_sigma_grad_variance", "plot_grad_snr",
+           "plot_unbiased_grad_variance", "plot_sensitivity",
            "draw_returns", "draw_sigma", "draw_log_variance", "learns_sigma", "result_label",
            "rolling_mean", "mean_ci_per_epoch",
            "estimator_label", "env_label", "runs_text", "plural"]

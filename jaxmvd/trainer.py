@@ -44,7 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
-from jaxmvd import distributed
+from jaxmvd import diagnostics, distributed
 from jaxmvd import estimators as est
 from jaxmvd.buffered import BufferedWeights
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
@@ -76,7 +76,12 @@ class Result:
     value, or the learned sigma). sigma_grad_variance: with sigma_schedule="learn", the variance
     of as many estimates of dJ/dsigma (`gaussian_std_grad`, the unbiased d/dsigma, not the
     log-sigma step) at the same state and Q-hat as grad_variance; None when sigma is not
-    learned.
+    learned. grad_snr: the probe's signal-to-noise ratio |mean| / std (ddof=1) of the same
+    estimates as grad_variance (`jaxmvd.diagnostics.snr`; a constant factor such as c leaves it
+    unchanged). unbiased_grad_variance: the variance of those estimates as unbiased estimates of
+    dJ/dmu, i.e. with c = 1/(sqrt(2 pi) sigma) applied even where the update's MVD signal leaves
+    it out (mvd_constant=False: grad_variance is then this over c^2); equal to grad_variance
+    otherwise.
     diverged_epoch: (seed, repeat) -> first epoch with a NaN or inf in the weights or the
     return, -1 if none. actor_weights, critic_weights: final theta and eta, (seed, repeat, F).
     timings: compile_seconds, run_seconds (wall), cpu_seconds (process CPU while running).
@@ -93,6 +98,8 @@ class Result:
     env_info: dict
     sigma: Optional[np.ndarray] = None
     sigma_grad_variance: Optional[np.ndarray] = None
+    grad_snr: Optional[np.ndarray] = None
+    unbiased_grad_variance: Optional[np.ndarray] = None
 
     @property
     def diverged(self) -> bool:
@@ -126,6 +133,10 @@ class Result:
             grad_variance_median=float(np.nanmedian(np.where(ok[..., None], self.grad_variance,
                                                              np.nan))) if ok.any() else math.nan,
         )
+        for name in ("grad_snr", "unbiased_grad_variance"):
+            if getattr(self, name) is not None:
+                out[f"{name}_median"] = float(np.nanmedian(np.where(
+                    ok[..., None], getattr(self, name), np.nan))) if ok.any() else math.nan
         if self.sigma_grad_variance is not None:  # sigma learned
             final = per_unit(self.sigma[..., -1:], ok)[..., 0]
             out["sigma_last_epoch_mean"], out["sigma_last_epoch_ci95"] = map(float, t_ci95(final))
@@ -410,7 +421,8 @@ class _Run:
         updated: mu and V(s) at `state`, Q(s, a) one env step from `origin` (default `state`;
         probe "mixed": the previous episode's last state, as the authors' code does). With a
         learned sigma also that of as many estimates of dJ/dsigma (keys from
-        fold_in(key, grad_variance_samples), the stream after the mean's), else None."""
+        fold_in(key, grad_variance_samples), the stream after the mean's), else None. Third:
+        the same draws' unbiased_grad_variance and grad_snr (`Result`)."""
         g = rbf.factors(state.obs)
         mu, v = rbf.dot(theta, g), rbf.dot(eta, g)
         origin = state if origin is None else origin
@@ -418,14 +430,18 @@ class _Run:
         n = cfg.grad_variance_samples
         keys = jax.random.split(key, n)
         draws = jax.vmap(lambda k: est.gaussian_mean_grad(
-            cfg.estimator, q, mu, sigma, k, baseline=v))(keys)
+            cfg.estimator, q, mu, sigma, k, baseline=v))(keys)   # unbiased dJ/dmu estimates
         mean_var = jnp.var(draws * self.actor_scale(cfg, sigma), ddof=1)
+        # the unbiased estimates' variance (differs from mean_var by c^2 when the MVD's signal
+        # leaves c out), and their SNR |mean| / std (the same for the signal: a scale)
+        extra = dict(unbiased_grad_variance=jnp.var(draws, ddof=1),
+                     grad_snr=diagnostics.snr(draws))
         if not _learns_sigma(cfg):
-            return mean_var, None
+            return mean_var, None, extra
         keys = jax.random.split(jax.random.fold_in(key, n), n)
         draws = jax.vmap(lambda k: est.gaussian_std_grad(
             cfg.estimator, q, mu, sigma, k, baseline=v))(keys)
-        return mean_var, jnp.var(draws, ddof=1)
+        return mean_var, jnp.var(draws, ddof=1), extra
 
     def evaluate(self, cfg, rbf, theta, key):
         """One episode with the mean action mu(s) (Algorithm 1/2: "Evaluate policy")."""
@@ -460,7 +476,8 @@ class _Run:
         origin = None                           # probe "frozen": the env stepped from s_0
         if cfg.probe == "mixed":                # from the previous episode's last state
             origin = jax.tree.map(lambda s0, s: jnp.where(i == 0, s0, s), state, last[0])
-        grad_var, sigma_grad_var = self.probe(cfg, rbf, theta, eta, state, sigma, k_probe, origin)
+        grad_var, sigma_grad_var, probe_extra = self.probe(cfg, rbf, theta, eta, state, sigma,
+                                                           k_probe, origin)
         theta, eta, sigma_end, ret, final = self.episode(cfg, rbf, sigma, theta, eta, state,
                                                          k_steps)
         eval_ret = self.evaluate(cfg, rbf, theta, k_eval)
@@ -468,7 +485,7 @@ class _Run:
         # Named per-epoch outputs: each becomes a Result field of that name ("finite" becomes
         # diverged_epoch).
         out = dict(returns=ret, eval_returns=eval_ret, grad_variance=grad_var, finite=finite,
-                   sigma=jnp.asarray(sigma, jnp.float32))
+                   sigma=jnp.asarray(sigma, jnp.float32), **probe_extra)
         if learn:
             log_sigma = jnp.log(sigma_end)
             out.update(finite=finite & jnp.isfinite(log_sigma), sigma_grad_variance=sigma_grad_var)

@@ -82,7 +82,8 @@ def test_run_writes_the_folder_for_two_estimators(tmp_path):
 
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary sibling left
     assert sorted(p.name for p in out.iterdir()) == [
-        "config.json", "grad_variance.png", "results.npz", "returns.png", "summary.json"]
+        "config.json", "grad_snr.png", "grad_variance.png", "results.npz", "returns.png",
+        "summary.json"]
 
     config = json.loads((out / "config.json").read_text())
     assert config["estimators"] == ["sf", "mvd"]
