@@ -165,3 +165,16 @@ def test_equal_envs_hash_alike():
     assert envs.make("lqr-4x2") == envs.make("lqr-4x2")
     assert hash(envs.make("lqr-1d")) == hash(envs.make("lqr-1d"))
     assert envs.make("lqr-4x2") != envs.make("lqr-4x2", max_episode_steps=10)
+
+
+@pytest.mark.parametrize("name, message", [
+    ("lqr-1d", "has no observation_low/observation_high"),
+    ("lqr-4x2", "action_size=2"),
+])
+def test_rbf_trainer_refuses_the_lqr_in_one_line(name, message):
+    """The paper's RBF policy needs finite observation bounds and one action; the LQR has
+    neither bounds nor (for 4x2) one action: a one-line error before anything compiles."""
+    from jaxmvd import Config, train
+    with pytest.raises(ValueError) as err:
+        train(Config(env=name, num_seeds=1, num_repeats=1, epochs=1), jax.random.key(0))
+    assert message in str(err.value) and "\n" not in str(err.value)
