@@ -63,5 +63,6 @@ def _register_with_brax() -> None:
 
 _register_with_brax()
 
-__all__ = ["make", "NAMES", "PREFIXES", "is_name", "check_name", "LQR", "Env", "State", "ClassicControlEnv", "Pendulum", "PendulumV0",
-           "PendulumParams", "MountainCar", "MountainCarParams"]
+__all__ = ["make", "NAMES", "PREFIXES", "is_name", "check_name", "LQR", "Env", "State",
+           "ClassicControlEnv", "Pendulum", "PendulumV0", "PendulumParams", "MountainCar",
+           "MountainCarParams"]

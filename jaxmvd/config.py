@@ -29,7 +29,8 @@ MAX_WEIGHT_BYTES = 8 * 2**30
 class Config:
     """Hyperparameters of one experiment cell; defaults follow the paper's Table 1 and Algorithms.
 
-    env: an `envs.make` name (`envs.NAMES`, or "gymnax:ID" / "brax:ID"). estimator: one of `jaxmvd.estimators.ESTIMATORS`.
+    env: an `envs.make` name (`envs.NAMES`, or "gymnax:ID" / "brax:ID").
+    estimator: one of `jaxmvd.estimators.ESTIMATORS`.
     num_seeds x num_repeats independent runs (keys: `fold_in(fold_in(key, seed), repeat)`).
     epochs: training episodes. episode_length: None = the env's registered time limit.
     max_grad_norm: None, or clip each actor and critic update to this global norm (optax's

@@ -138,7 +138,8 @@ def test_bad_matrices_are_one_line_errors(kwargs, message):
     if "A" in kwargs or "B" in kwargs:  # the sizes come from A and B
         args = dict(A=np.eye(4), B=np.ones((4, 2)), Q=np.eye(4), R=np.eye(2), S0=np.eye(4))
         args.update(kwargs)
-        with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")) as err:
+        pattern = message.replace("(", r"\(").replace(")", r"\)")
+        with pytest.raises(ValueError, match=pattern) as err:
             LQR(**args)
     else:
         with pytest.raises(ValueError, match=message) as err:
