@@ -13,7 +13,9 @@ with one environment's results (one `Result` per estimator):
   (num_seeds, num_repeats; -1 = never), actor_weights and critic_weights (num_seeds,
   num_repeats, F), sigma_grad_variance (as grad_variance; only where sigma is learned),
   grad_snr and unbiased_grad_variance (as grad_variance: the probe's |mean| / std, and the
-  variance of its estimates with c where the MVD signal leaves c out), and
+  variance of its estimates with c where the MVD signal leaves c out), the gradient-truth
+  arrays where the env has an exact gradient (grad_cosine, grad_rel_error, probe_cosine,
+  probe_rel_error, grad_snr_norm: `Result`), and
   `estimators` (their names). With one estimator the arrays have these plain names; with
   several, each name is prefixed by the estimator, "sf/returns", "mvd/returns", ...
   `load_results(folder)` reads either layout.
@@ -23,7 +25,8 @@ with one environment's results (one `Result` per estimator):
 - returns.png, grad_variance.png, grad_snr.png: `jaxmvd.plots`; where sigma is learned,
   returns.png has the learned sigma per epoch in a second panel beside the returns, and
   sigma_grad_variance.png; where an MVD signal leaves c out (mvd_constant=False),
-  unbiased_grad_variance.png.
+  unbiased_grad_variance.png; where the env has an exact gradient (the LQRs with the linear
+  policy), gradient_truth.png (cosine with the true gradient and the episode estimates' SNR).
 """
 from __future__ import annotations
 
@@ -46,7 +49,10 @@ ARRAYS = ("returns", "eval_returns", "grad_variance", "diverged_epoch", "actor_w
           "critic_weights")
 # Written where the Result has them: sigma (every train() Result), sigma_grad_variance (learned).
 # grad_snr and unbiased_grad_variance: every train() Result since they were added.
-OPTIONAL_ARRAYS = ("sigma", "sigma_grad_variance", "grad_snr", "unbiased_grad_variance")
+# The gradient-truth fields (trainer.TRUTH_FIELDS) where the env has an exact gradient.
+OPTIONAL_ARRAYS = ("sigma", "sigma_grad_variance", "grad_snr", "unbiased_grad_variance",
+                   "grad_cosine", "grad_rel_error", "probe_cosine", "probe_rel_error",
+                   "grad_snr_norm")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -163,6 +169,8 @@ def write_run(folder, results: Sequence, *, seed: int, command=None) -> None:
         plots.plot_grad_snr(results, folder / "grad_snr.png")
     if any(plots.differs_from_signal(r) for r in results):
         plots.plot_unbiased_grad_variance(results, folder / "unbiased_grad_variance.png")
+    if any(plots.has_truth(r) for r in results):
+        plots.plot_gradient_truth(results, folder / "gradient_truth.png")
 
 
 def _axis_array(values) -> np.ndarray:

@@ -235,6 +235,48 @@ def plot_unbiased_grad_variance(results: Sequence, path, *, title=None) -> None:
     _save(fig, path)
 
 
+def has_truth(result) -> bool:
+    """Whether the Result carries the gradient-truth diagnostics (an env with exact_gradient)."""
+    return getattr(result, "probe_cosine", None) is not None
+
+
+def plot_gradient_truth(results: Sequence, path, *, title=None) -> None:
+    """Gradient truth per epoch (the Results with it; `Result.probe_cosine` etc.): left, the
+    cosine similarity with the true dJ/d(K, b) on a linear axis in [-1, 1], of the probe's mean
+    whole-episode estimate (solid) and of the training episode's summed direction (dotted); right,
+    the probe's SNR ||mean|| / sqrt(tr Cov) (`grad_snr_norm`) on a log axis. Lines: mean over the
+    CI units (geometric for the SNR), bands their 95% CI."""
+    fig, (left, right) = plt.subplots(1, 2, figsize=(2 * FIGSIZE[0], FIGSIZE[1]))
+    for i, res in enumerate(r for r in results if has_truth(r)):
+        color, label = _color(res.config.cell_name, i), result_label(res)
+        ok = res.diverged_epoch < 0
+        for attr, style, what in (("probe_cosine", "-", "probe mean"),
+                                  ("grad_cosine", ":", "training episode")):
+            mean, half = mean_ci_per_epoch(getattr(res, attr), ok)
+            epochs = np.arange(1, len(mean) + 1)
+            if style == "-":
+                left.fill_between(epochs, np.clip(mean - half, -1, 1),
+                                  np.clip(mean + half, -1, 1), color=color, alpha=0.2,
+                                  linewidth=0)
+            left.plot(epochs, mean, color=color, linestyle=style, linewidth=1.2,
+                      label=f"{label}: {what}")
+    cfg = results[0].config
+    left.axhline(0.0, color="black", linewidth=0.6)
+    left.set_ylim(-1.05, 1.05)
+    left.set_xlabel("epoch (training episode)")
+    left.set_ylabel("cosine with the true dJ/d(K, b)")
+    left.set_title(f"{env_label(cfg.env)}: direction against the truth", fontsize="medium")
+    left.grid(alpha=0.3)
+    left.legend(fontsize="small", loc="best")
+    draw_log_variance([r for r in results if has_truth(r)], right, "grad_snr_norm")
+    right.set_ylabel(f"||mean|| / sqrt(tr Cov) ({cfg.grad_variance_samples} episode estimates)")
+    right.set_title(f"signal-to-noise ratio of the episode estimates\n{runs_text(cfg)}",
+                    fontsize="medium")
+    if title:
+        fig.suptitle(title)
+    _save(fig, path)
+
+
 def differs_from_signal(result) -> bool:
     """Whether the unbiased estimates' variance differs from grad_variance (the logged signal):
     an MVD estimator whose signal leaves c out (mvd_constant=False)."""
@@ -420,6 +462,7 @@ def plot_sensitivity(result, path, *, last: int = 100, title=None) -> None:
 
 
 __all__ = ["plot_returns", "plot_grad_variance", "plot_sigma_grad_variance", "plot_grad_snr",
+           "plot_gradient_truth",
            "plot_unbiased_grad_variance", "plot_sensitivity",
            "draw_returns", "draw_sigma", "draw_log_variance", "learns_sigma", "result_label",
            "rolling_mean", "mean_ci_per_epoch",

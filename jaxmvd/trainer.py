@@ -78,6 +78,11 @@ def within_bound(*arrays):
 # ----------------------------------------------------------------------------------------------
 # Result
 # ----------------------------------------------------------------------------------------------
+# the gradient-truth diagnostics' Result fields (None where the env has no exact gradient)
+TRUTH_FIELDS = ("grad_cosine", "grad_rel_error", "probe_cosine", "probe_rel_error",
+                "grad_snr_norm")
+
+
 @dataclasses.dataclass(frozen=True)
 class Result:
     """What `train` returns. Arrays are NumPy, indexed (seed, repeat, epoch).
@@ -100,7 +105,14 @@ class Result:
     otherwise. With D > 1 actions (the general path) grad_variance and sigma_grad_variance are
     summed over the action coordinates, grad_variance_per_action (seed, repeat, epoch, D) holds
     each coordinate's, and sigma is (seed, repeat, epoch, D); grad_variance_per_action is None
-    on the fast path.
+    on the fast path (where grad_snr is the norm ratio `diagnostics.snr_norm` over the D
+    coordinates and unbiased_grad_variance their sum).
+    Gradient truth (the general path's "linear" policy on an env with `exact_gradient`, e.g. the
+    LQRs; None elsewhere; `jaxmvd.general`): per epoch, grad_cosine and grad_rel_error of the
+    training episode's summed actor ascent direction against the true (dJ/dK, dJ/db) at the
+    epoch's starting parameters and sigma; probe_cosine and probe_rel_error of the mean of
+    grad_variance_samples whole-episode directions with nothing updated, grad_snr_norm their
+    ||mean|| / sqrt(tr Cov).
     diverged_epoch: (seed, repeat) -> first epoch with a NaN, an inf or a value beyond
     DIVERGENCE_BOUND (|x| > 1e12) in the weights (and log sigma) or the return, -1 if none. actor_weights, critic_weights: final theta and eta, (seed, repeat, F).
     timings: compile_seconds, run_seconds (wall), cpu_seconds (process CPU while running).
@@ -120,6 +132,11 @@ class Result:
     grad_variance_per_action: Optional[np.ndarray] = None
     grad_snr: Optional[np.ndarray] = None
     unbiased_grad_variance: Optional[np.ndarray] = None
+    grad_cosine: Optional[np.ndarray] = None
+    grad_rel_error: Optional[np.ndarray] = None
+    probe_cosine: Optional[np.ndarray] = None
+    probe_rel_error: Optional[np.ndarray] = None
+    grad_snr_norm: Optional[np.ndarray] = None
 
     @property
     def diverged(self) -> bool:
@@ -154,7 +171,7 @@ class Result:
             grad_variance_median=float(np.nanmedian(np.where(ok[..., None], self.grad_variance,
                                                              np.nan))) if ok.any() else math.nan,
         )
-        for name in ("grad_snr", "unbiased_grad_variance"):
+        for name in ("grad_snr", "unbiased_grad_variance") + TRUTH_FIELDS:
             if getattr(self, name) is not None:
                 out[f"{name}_median"] = float(np.nanmedian(np.where(
                     ok[..., None], getattr(self, name), np.nan))) if ok.any() else math.nan
