@@ -205,7 +205,8 @@ def _env_spec(env, cfg: Config):
     high = getattr(base, "observation_high", None)
     if low is None or high is None:
         raise ValueError(f"env {type(base).__name__} has no observation_low/observation_high; "
-                         "the RBF features need finite observation bounds")
+                         "the RBF features need finite observation bounds: use policy and "
+                         "critic 'linear' or 'mlp' (--policy linear --critic linear)")
     low, high = np.asarray(low, np.float32), np.asarray(high, np.float32)
     if low.ndim != 1 or low.shape != high.shape or not np.all(np.isfinite(low) & np.isfinite(high)
                                                               & (high > low)):
