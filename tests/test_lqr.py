@@ -170,11 +170,12 @@ def test_equal_envs_hash_alike():
 
 @pytest.mark.parametrize("name, message", [
     ("lqr-1d", "has no observation_low/observation_high"),
-    ("lqr-4x2", "action_size=2"),
+    ("lqr-4x2", "use 'linear' or 'mlp'"),   # two actions: the general path's rbf check
 ])
 def test_rbf_trainer_refuses_the_lqr_in_one_line(name, message):
-    """The paper's RBF policy needs finite observation bounds and one action; the LQR has
-    neither bounds nor (for 4x2) one action: a one-line error before anything compiles."""
+    """The RBF policy needs finite observation bounds; the LQR has none: a one-line error
+    before anything compiles that names the parametrisations that work (4x2's two actions take
+    the general path, whose rbf check says the same)."""
     from jaxmvd import Config, train
     with pytest.raises(ValueError) as err:
         train(Config(env=name, num_seeds=1, num_repeats=1, epochs=1), jax.random.key(0))
