@@ -542,8 +542,9 @@ def test_run_with_an_mlp_policy_and_adam_writes_the_folder(tmp_path):
                "--epochs", 2, "--out", out, cwd=tmp_path, timeout=240)
     assert proc.returncode == 0, proc.stderr
     assert_no_traceback(proc.stderr)
-    assert sorted(p.name for p in out.iterdir()) == [
-        "config.json", "grad_variance.png", "results.npz", "returns.png", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [   # the general path's probe gives grad_snr
+        "config.json", "grad_snr.png", "grad_variance.png", "results.npz", "returns.png",
+        "summary.json"]
     c = json.loads((out / "config.json").read_text())["configs"]["mvd"]
     assert (c["policy"], c["hidden"], c["actor_optimizer"], c["critic"]) == (
         "mlp", [8, 8], "adam", "linear")
