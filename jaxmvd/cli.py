@@ -22,7 +22,8 @@ import warnings
 from pathlib import Path
 
 from jaxmvd import distributed
-from jaxmvd.config import BRANCH_STATES, MAX_WEIGHT_BYTES, PROBES, SIGMA_SCHEDULES, Config
+from jaxmvd.config import (ACTIVATIONS, BRANCH_STATES, MAX_WEIGHT_BYTES, OPTIMIZERS,
+                           PARAMETRISATIONS, PROBES, SIGMA_SCHEDULES, Config)
 from jaxmvd.distributed import DEFAULT_AUTO_TIMEOUT, DEFAULT_TIMEOUT, parse_address
 from jaxmvd.estimators import ESTIMATORS, check_kind
 from jaxmvd.plots import plural, runs_text
@@ -62,10 +63,24 @@ FIELD_HELP = {
                         "(Algorithm 2) or 'next' = s_{t+1} (the authors' code); not for SF",
     "probe": "variance probe: 'frozen' = everything at the epoch's first state (the paper) or "
              "'mixed' = env stepped from the previous episode's last state (the authors' code)",
+    "policy": "parametrisation of the policy's mean: 'rbf' (the paper's), 'linear' (raw "
+              "observation plus bias) or 'mlp' (--hidden, --activation)",
+    "critic": "parametrisation of the critic V(s): 'rbf', 'linear' or 'mlp'",
+    "hidden": "the MLP's hidden layer sizes, e.g. 64,64 (in a sweep: 64x64,32 sweeps two "
+              "shapes)",
+    "activation": "the MLP's activation",
+    "actor_optimizer": "optax optimiser of the actor (and of a learned log sigma), scaled by "
+                       "--actor-lr",
+    "critic_optimizer": "optax optimiser of the critic, scaled by --critic-lr",
 }
 # str fields with a fixed set of values: the flag offers exactly these
 CHOICES = {"sigma_schedule": SIGMA_SCHEDULES, "mvd_branch_state": BRANCH_STATES,
            "probe": PROBES}
+# the general path's fields (`jaxmvd.general`): str choices, and the MLP's layer sizes
+GENERAL_CHOICES = {"policy": PARAMETRISATIONS, "critic": PARAMETRISATIONS,
+                   "activation": ACTIVATIONS, "actor_optimizer": OPTIMIZERS,
+                   "critic_optimizer": OPTIMIZERS}
+CHOICES.update(GENERAL_CHOICES)
 TARGET_CHUNKS = 50        # jitted chunks per cell: a chunk costs one dispatch, nothing more
 PROGRESS_SECONDS = 2.0    # at most one progress line this often (the first and last always)
 EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
@@ -153,6 +168,8 @@ def _show(value) -> str:
     """A default as it is typed on the command line: none, true, 0.0001."""
     if value is None or isinstance(value, bool):
         return str(value).lower()
+    if isinstance(value, tuple):  # hidden
+        return ",".join(map(str, value))
     return str(value)
 
 
@@ -170,6 +187,33 @@ def _choice(choices):
             raise argparse.ArgumentTypeError(f"{text!r} is not one of {', '.join(choices)}")
         return text
     return parse
+
+
+def parse_hidden(text: str, sep: str = ",") -> tuple:
+    """'64,64' (or '64x64') -> (64, 64): the MLP's hidden layer sizes, each >= 1."""
+    try:
+        sizes = tuple(int(x) for x in text.replace("x", sep).split(sep))
+        assert sizes and all(n >= 1 for n in sizes)
+    except (ValueError, AssertionError):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} must be layer sizes >= 1 separated by {sep!r}, e.g. 64{sep}64") from None
+    return sizes
+
+
+def _parse_hidden_list(text: str) -> tuple:
+    """A sweep's hidden axis: '64x64,32' -> ((64, 64), (32,))."""
+    return tuple(parse_hidden(item, "x") for item in text.split(","))
+
+
+def _env_name(text):
+    """An env name: one of envs.NAMES or "gymnax:ID" / "brax:ID" (the id is checked when the
+    env is made, before anything compiles)."""
+    import envs
+    try:
+        envs.check_name(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return text
 
 
 def _comma_list(parse):
@@ -210,9 +254,15 @@ def add_config_flags(parser: argparse.ArgumentParser, exclude=(), lists: bool = 
                 kw.update(type=parse_estimators, metavar="KIND[,KIND...]")
             else:
                 if f.name == "env":
-                    parse, meta = _choice(envs.NAMES), "NAME"
+                    parse, meta = _env_name, "NAME"
                 elif f.name in CHOICES:
                     parse, meta = _choice(CHOICES[f.name]), "NAME"
+                elif f.name in GENERAL_CHOICES:
+                    parse, meta = _choice(GENERAL_CHOICES[f.name]), "NAME"
+                elif f.name == "hidden":
+                    group.add_argument(flag_of(f.name), type=_parse_hidden_list,
+                                       metavar="NxN[,NxN...]", **kw)
+                    continue
                 elif f.name == "switch_estimator":
                     parse, meta = _optional(parse_estimator), "KIND|none"
                 elif base is str:   # a str field without a fixed set: taken as written
@@ -231,10 +281,13 @@ def add_config_flags(parser: argparse.ArgumentParser, exclude=(), lists: bool = 
         elif f.name == "switch_estimator":
             kw.update(type=_optional(parse_estimator), metavar="KIND|none")
         elif f.name == "env":
-            kw.update(choices=envs.NAMES, metavar="NAME")
-            kw["help"] += f"; one of {', '.join(envs.NAMES)}"
+            kw.update(type=_env_name, metavar="NAME")
+            kw["help"] += (f"; one of {', '.join(envs.NAMES)}, or gymnax:ID / brax:ID for any "
+                           "id gymnax or brax registers")
         elif f.name in CHOICES:
             kw.update(choices=CHOICES[f.name])
+        elif f.name == "hidden":
+            kw.update(type=parse_hidden, metavar="N[,N...]")
         elif base is bool:
             kw.update(action=argparse.BooleanOptionalAction)
         elif base in (int, float):
@@ -405,6 +458,7 @@ def check_out(path) -> Path:
 
 def default_out(*parts) -> Path:
     stamp = time.strftime("%Y%m%d-%H%M%S")
+    parts = [str(p).replace(":", "_") for p in parts]   # "gymnax:Reacher-misc": no ':' in paths
     base = Path("runs") / "-".join([*parts, stamp])
     path, i = base, 2
     while path.exists():
@@ -532,9 +586,11 @@ def train_cells(cfgs, seed: int, chunk_epochs=None, stream=None, prefix=lambda i
 
 
 def report_diverged(result, stream=None) -> None:
+    from jaxmvd.trainer import DIVERGENCE_BOUND
     for run in result.diverged_runs():
         print(f"warning: {cell_label(result.config)}: seed {run['seed']} repeat {run['repeat']} "
-              f"diverged (NaN or inf) in epoch {run['epoch'] + 1} of {result.config.epochs} "
+              f"diverged (NaN, inf or a return or weight beyond |x| > {DIVERGENCE_BOUND:g}) in "
+              f"epoch {run['epoch'] + 1} of {result.config.epochs} "
               f"(diverged_epoch={run['epoch']}); left out of the summary",
               file=stream or info_stream(), flush=True)
 

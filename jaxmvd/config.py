@@ -13,7 +13,8 @@ from typing import Optional
 
 import jax
 
-from jaxmvd.estimators import ESTIMATORS, SF_KINDS, check_kind
+from jaxmvd import estimators as est
+from jaxmvd.estimators import ESTIMATORS, check_kind
 
 STATIC = {"static": True}
 SIGMA_SCHEDULES = ("std", "variance", "learn")
@@ -21,6 +22,11 @@ SIGMA_SCHEDULES = ("std", "variance", "learn")
 # looks (see Config's docstring; "current" and "frozen" are the paper's text).
 BRANCH_STATES = ("current", "next")
 PROBES = ("frozen", "mixed")
+# Parametrisations of the policy's mean and the critic (`jaxmvd.parametrisations`), and optax
+# optimisers (`jaxmvd.general`).
+PARAMETRISATIONS = ("rbf", "linear", "mlp")
+ACTIVATIONS = ("tanh", "relu")
+OPTIMIZERS = ("sgd", "adam", "rmsprop")
 # The weights of one run are two float32 tensors of rbf_per_dim ** obs_dim entries.
 MAX_WEIGHT_BYTES = 8 * 2**30
 
@@ -29,7 +35,8 @@ MAX_WEIGHT_BYTES = 8 * 2**30
 class Config:
     """Hyperparameters of one experiment cell; defaults follow the paper's Table 1 and Algorithms.
 
-    env: an `envs.make` name. estimator: one of `jaxmvd.estimators.ESTIMATORS`.
+    env: an `envs.make` name (`envs.NAMES`, or "gymnax:ID" / "brax:ID").
+    estimator: one of `jaxmvd.estimators.ESTIMATORS`.
     num_seeds x num_repeats independent runs (keys: `fold_in(fold_in(key, seed), repeat)`).
     epochs: training episodes. episode_length: None = the env's registered time limit.
     max_grad_norm: None, or clip each actor and critic update to this global norm (optax's
@@ -70,6 +77,17 @@ class Config:
       s_0 (the paper's description). "mixed": mu and V(s) from s_0, but the env stepped from
       the previous episode's last state (the authors' public code); the first epoch uses its
       own s_0. Training is the same under both: the probe updates nothing.
+    policy, critic: the parametrisation of the policy's mean and of the critic
+      (`jaxmvd.parametrisations`): "rbf" (the paper's, linear in the RBF grid), "linear"
+      (weights on the raw observation plus a bias) or "mlp" (`hidden` layer sizes, a tuple,
+      `activation` "tanh" or "relu"). Anything but rbf with sgd for both, or an env with more
+      than one action, trains on the general path (`jaxmvd.general`); rbf + sgd with one
+      action on the factorised fast path, the same updates.
+    actor_optimizer, critic_optimizer: "sgd" (the paper's updates), "adam" or "rmsprop"
+      (optax's, without their learning rate: actor_lr and critic_lr scale them and stay
+      leaves, so a sweep over them compiles once); max_grad_norm clips each step first
+      (optax.clip_by_global_norm). A learned sigma's log sigma steps with the actor's
+      optimiser at sigma_lr.
     switch_estimator, switch_epoch: None, or the estimator used from epoch switch_epoch on
       (epochs before it use `estimator`; the weights and a learned sigma carry over): the
       paper's Section 7 "start with a cheap SF, then switch to MVD".
@@ -99,6 +117,16 @@ class Config:
     switch_epoch: Optional[int] = field(default=None, metadata=STATIC)
     mvd_branch_state: str = field(default="current", metadata=STATIC)
     probe: str = field(default="frozen", metadata=STATIC)
+    policy: str = field(default="rbf", metadata=STATIC)
+    critic: str = field(default="rbf", metadata=STATIC)
+    hidden: tuple = field(default=(64, 64), metadata=STATIC)
+    activation: str = field(default="tanh", metadata=STATIC)
+    actor_optimizer: str = field(default="sgd", metadata=STATIC)
+    critic_optimizer: str = field(default="sgd", metadata=STATIC)
+
+    def __post_init__(self):
+        if isinstance(self.hidden, list):  # e.g. read back from a config.json
+            object.__setattr__(self, "hidden", tuple(self.hidden))
 
     @classmethod
     def paper(cls, env: str = "pendulum", estimator: str = "mvd", **overrides) -> "Config":
@@ -148,7 +176,7 @@ class Config:
         `Config.paper("mountaincar", ...)`, which no published code of the authors' backs.
         """
         base = dict(mvd_constant=False, probe="mixed",
-                    mvd_branch_state="current" if estimator in SF_KINDS else "next")
+                    mvd_branch_state="next" if _has_branches(estimator) else "current")
         base.update(overrides)
         return cls.paper(env, estimator, **base)
 
@@ -183,8 +211,7 @@ class Config:
         """Raise ValueError naming the first bad value; cheap, runs before anything is compiled."""
         import envs  # the registry of names
 
-        if self.env not in envs.NAMES:
-            raise ValueError(f"unknown env {self.env!r}; allowed: {', '.join(envs.NAMES)}")
+        envs.check_name(self.env)
         check_kind(self.estimator)
         for name in ("num_seeds", "num_repeats", "epochs", "rbf_per_dim"):
             _check_int(name, getattr(self, name), 1)
@@ -201,7 +228,7 @@ class Config:
         if self.mvd_branch_state not in BRANCH_STATES:
             raise ValueError(f"mvd_branch_state={self.mvd_branch_state!r}; allowed: "
                              f"{', '.join(BRANCH_STATES)}")
-        if self.mvd_branch_state != "current" and self.estimator in SF_KINDS:
+        if self.mvd_branch_state != "current" and not _has_branches(self.estimator):
             raise ValueError(f"mvd_branch_state={self.mvd_branch_state!r} needs branch actions; "
                              f"estimator={self.estimator!r} has none: use 'current'")
         if self.probe not in PROBES:
@@ -213,6 +240,32 @@ class Config:
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}={getattr(self, name)!r} must be True or False")
         self._validate_switch()
+        self._validate_general()
+
+    @property
+    def general(self) -> bool:
+        """Whether the config needs the general path (parametrisations other than rbf, or an
+        optimiser other than sgd); an env with several actions needs it too."""
+        return (self.policy, self.critic, self.actor_optimizer, self.critic_optimizer) != (
+            "rbf", "rbf", "sgd", "sgd")
+
+    def _validate_general(self) -> None:
+        for name in ("policy", "critic"):
+            if getattr(self, name) not in PARAMETRISATIONS:
+                raise ValueError(f"{name}={getattr(self, name)!r} is unknown; allowed: "
+                                 f"{', '.join(PARAMETRISATIONS)}")
+        for name in ("actor_optimizer", "critic_optimizer"):
+            if getattr(self, name) not in OPTIMIZERS:
+                raise ValueError(f"{name}={getattr(self, name)!r} is unknown; allowed: "
+                                 f"{', '.join(OPTIMIZERS)}")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation={self.activation!r} is unknown; allowed: "
+                             f"{', '.join(ACTIVATIONS)}")
+        hidden = self.hidden
+        if (not isinstance(hidden, tuple) or not hidden
+                or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in hidden)):
+            raise ValueError(f"hidden={hidden!r} must be a non-empty tuple of layer sizes >= 1, "
+                             "e.g. (64, 64)")
 
     def _validate_switch(self) -> None:
         kind, epoch = self.switch_estimator, self.switch_epoch
@@ -233,6 +286,13 @@ class Config:
         if isinstance(epoch, bool) or not isinstance(epoch, int) or not 1 <= epoch < self.epochs:
             raise ValueError(f"switch_epoch={epoch!r} must be an integer in 1..{self.epochs - 1} "
                              f"(epochs={self.epochs})")
+
+
+def _has_branches(kind) -> bool:
+    """Whether the estimator steps the env with other actions than the executed one (MVD's
+    branches, pathwise's differentiated step), so `mvd_branch_state` applies; False for an
+    unknown name (validate names it)."""
+    return kind in est.REGISTRY and est.REGISTRY[kind].values_other_actions
 
 
 def _check_int(name, value, lo):

@@ -315,6 +315,83 @@ def clipped_text(labels, log_means, limits) -> str:
     return "; ".join(parts)
 
 
+def plot_grad_snr(results: Sequence, path, *, title=None) -> None:
+    """The variance probe's signal-to-noise ratio |mean| / std of its dJ/dmu estimates per
+    epoch (`Result.grad_snr`), drawn as `plot_grad_variance` draws the variance (log axis,
+    geometric mean and its 95% CI)."""
+    fig, ax = plt.subplots(figsize=FIGSIZE)
+    draw_log_variance(results, ax, "grad_snr", title=title)
+    cfg = results[0].config
+    ax.set_title(title or f"{env_label(cfg.env)}: signal-to-noise ratio of the gradient "
+                          f"estimator\n{runs_text(cfg)}", fontsize="medium")
+    ax.set_ylabel(f"|mean| / std of dJ/dμ ({cfg.grad_variance_samples} estimates)")
+    _save(fig, path)
+
+
+def plot_unbiased_grad_variance(results: Sequence, path, *, title=None) -> None:
+    """As `plot_grad_variance`, for the variance of the unbiased estimates of dJ/dmu
+    (`Result.unbiased_grad_variance`: with c, where an MVD signal leaves it out)."""
+    fig, ax = plt.subplots(figsize=FIGSIZE)
+    draw_log_variance(results, ax, "unbiased_grad_variance", title=title)
+    cfg = results[0].config
+    ax.set_title(title or f"{env_label(cfg.env)}: variance of the unbiased dJ/dμ estimates "
+                          f"(with c)\n{runs_text(cfg)}", fontsize="medium")
+    ax.set_ylabel(f"variance of dJ/dμ, with c ({cfg.grad_variance_samples} estimates)")
+    _save(fig, path)
+
+
+def has_truth(result) -> bool:
+    """Whether the Result carries the gradient-truth diagnostics (an env with exact_gradient)."""
+    return getattr(result, "probe_cosine", None) is not None
+
+
+def plot_gradient_truth(results: Sequence, path, *, title=None) -> None:
+    """Gradient truth per epoch (the Results with it; `Result.probe_cosine` etc.): left, the
+    cosine similarity with the true dJ/d(K, b) on a linear axis in [-1, 1], of the probe's mean
+    whole-episode estimate (solid) and of the training episode's summed direction (dotted); right,
+    the probe's SNR ||mean|| / sqrt(tr Cov) (`grad_snr_norm`) on a log axis. Lines: mean over the
+    CI units (geometric for the SNR), bands their 95% CI."""
+    fig, (left, right) = plt.subplots(1, 2, figsize=(2 * FIGSIZE[0], FIGSIZE[1]))
+    for i, res in enumerate(r for r in results if has_truth(r)):
+        color, label = _color(res.config.cell_name, i), result_label(res)
+        ok = res.diverged_epoch < 0
+        for attr, style, what in (("probe_cosine", "-", "probe mean"),
+                                  ("grad_cosine", ":", "training episode")):
+            mean, half = mean_ci_per_epoch(getattr(res, attr), ok)
+            epochs = np.arange(1, len(mean) + 1)
+            if style == "-":
+                left.fill_between(epochs, np.clip(mean - half, -1, 1),
+                                  np.clip(mean + half, -1, 1), color=color, alpha=0.2,
+                                  linewidth=0)
+            left.plot(epochs, mean, color=color, linestyle=style, linewidth=1.2,
+                      label=f"{label}: {what}")
+    cfg = results[0].config
+    left.axhline(0.0, color="black", linewidth=0.6)
+    left.set_ylim(-1.05, 1.05)
+    left.set_xlabel("epoch (training episode)")
+    left.set_ylabel("cosine with the true dJ/d(K, b)")
+    left.set_title(f"{env_label(cfg.env)}: direction against the truth", fontsize="medium")
+    left.grid(alpha=0.3)
+    left.legend(fontsize="small", loc="best")
+    draw_log_variance([r for r in results if has_truth(r)], right, "grad_snr_norm")
+    right.set_ylabel(f"||mean|| / sqrt(tr Cov) ({cfg.grad_variance_samples} episode estimates)")
+    right.set_title(f"signal-to-noise ratio of the episode estimates\n{runs_text(cfg)}",
+                    fontsize="medium")
+    if title:
+        fig.suptitle(title)
+    _save(fig, path)
+
+
+def differs_from_signal(result) -> bool:
+    """Whether the unbiased estimates' variance differs from grad_variance (the logged signal):
+    an MVD estimator whose signal leaves c out (mvd_constant=False)."""
+    from jaxmvd.estimators import MVD_KINDS
+    cfg = result.config
+    kinds = {cfg.estimator, cfg.switch_estimator} - {None}
+    return (getattr(result, "unbiased_grad_variance", None) is not None
+            and not cfg.mvd_constant and bool(kinds & set(MVD_KINDS)))
+
+
 def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, title=None,
                       labels=None) -> None:
     """The variance per epoch of `attr` ("grad_variance": dJ/dmu, "sigma_grad_variance":
@@ -507,7 +584,9 @@ def plot_sensitivity(result, path, *, last: int = 100, title=None) -> None:
     _save(fig, path)
 
 
-__all__ = ["plot_returns", "plot_grad_variance", "plot_sigma_grad_variance", "plot_sensitivity",
+__all__ = ["plot_returns", "plot_grad_variance", "plot_sigma_grad_variance", "plot_grad_snr",
+           "plot_gradient_truth",
+           "plot_unbiased_grad_variance", "plot_sensitivity",
            "draw_returns", "draw_sigma", "draw_log_variance", "learns_sigma", "result_label",
            "rolling_mean", "centred_mean", "smoothing_window", "mean_ci_per_epoch",
            "bulk_log_limits", "clipped_text",

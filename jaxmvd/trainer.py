@@ -22,6 +22,10 @@ The trainer sees the environment only through brax's `Env` interface (`reset`, `
 scaling) and `max_episode_steps` (the default episode length); `reset_to` is not needed, since a
 brax `State` is a value and stepping it twice is branching.
 
+Parametrisations other than rbf, optax optimisers other than sgd and envs with several actions
+train on the general path (`jaxmvd.general.GeneralRun`, `make_runner` picks it), a second
+per-run program for the same executor; this module's `_Run` is its factorised fast special case.
+
 `train` and `jaxmvd.sweep` run through one executor, `_execute`: lanes (runs, and for a sweep
 points x runs with one Config leaf value per lane), placed on the devices by `_place_inputs`,
 their outputs fetched by `_fetch_outputs`. Compiled executables are kept in `_COMPILED`, keyed
@@ -44,7 +48,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
-from jaxmvd import distributed
+from jaxmvd import diagnostics, distributed
 from jaxmvd import estimators as est
 from jaxmvd.buffered import BufferedWeights
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
@@ -57,11 +61,28 @@ LANE = 8
 BLOCK = 8
 # Index of the actor's (theta) and the critic's (eta) weights in the BufferedWeights.
 ACTOR, CRITIC = 0, 1
+# A run has diverged once its return or any of its parameters is NaN, inf, or larger in magnitude
+# than this (MountainCar SF at actor_lr 1e-3 reaches returns near -1e31 while staying finite).
+DIVERGENCE_BOUND = 1e12
+
+
+def within_bound(*arrays):
+    """True where every entry of every array is finite and |x| <= DIVERGENCE_BOUND (a NaN fails
+    the comparison): the one divergence test of every trainer path."""
+    ok = jnp.bool_(True)
+    for x in jax.tree.leaves(arrays):
+        ok = ok & jnp.all(jnp.abs(x) <= DIVERGENCE_BOUND)
+    return ok
 
 
 # ----------------------------------------------------------------------------------------------
 # Result
 # ----------------------------------------------------------------------------------------------
+# the gradient-truth diagnostics' Result fields (None where the env has no exact gradient)
+TRUTH_FIELDS = ("grad_cosine", "grad_rel_error", "probe_cosine", "probe_rel_error",
+                "grad_snr_norm")
+
+
 @dataclasses.dataclass(frozen=True)
 class Result:
     """What `train` returns. Arrays are NumPy, indexed (seed, repeat, epoch).
@@ -76,9 +97,24 @@ class Result:
     value, or the learned sigma). sigma_grad_variance: with sigma_schedule="learn", the variance
     of as many estimates of dJ/dsigma (`gaussian_std_grad`, the unbiased d/dsigma, not the
     log-sigma step) at the same state and Q-hat as grad_variance; None when sigma is not
-    learned.
-    diverged_epoch: (seed, repeat) -> first epoch with a NaN or inf in the weights or the
-    return, -1 if none. actor_weights, critic_weights: final theta and eta, (seed, repeat, F).
+    learned. grad_snr: the probe's signal-to-noise ratio |mean| / std (ddof=1) of the same
+    estimates as grad_variance (`jaxmvd.diagnostics.snr`; a constant factor such as c leaves it
+    unchanged). unbiased_grad_variance: the variance of those estimates as unbiased estimates of
+    dJ/dmu, i.e. with c = 1/(sqrt(2 pi) sigma) applied even where the update's MVD signal leaves
+    it out (mvd_constant=False: grad_variance is then this over c^2); equal to grad_variance
+    otherwise. With D > 1 actions (the general path) grad_variance and sigma_grad_variance are
+    summed over the action coordinates, grad_variance_per_action (seed, repeat, epoch, D) holds
+    each coordinate's, and sigma is (seed, repeat, epoch, D); grad_variance_per_action is None
+    on the fast path (where grad_snr is the norm ratio `diagnostics.snr_norm` over the D
+    coordinates and unbiased_grad_variance their sum).
+    Gradient truth (the general path's "linear" policy on an env with `exact_gradient`, e.g. the
+    LQRs; None elsewhere; `jaxmvd.general`): per epoch, grad_cosine and grad_rel_error of the
+    training episode's summed actor ascent direction against the true (dJ/dK, dJ/db) at the
+    epoch's starting parameters and sigma; probe_cosine and probe_rel_error of the mean of
+    grad_variance_samples whole-episode directions with nothing updated, grad_snr_norm their
+    ||mean|| / sqrt(tr Cov).
+    diverged_epoch: (seed, repeat) -> first epoch with a NaN, an inf or a value beyond
+    DIVERGENCE_BOUND (|x| > 1e12) in the weights (and log sigma) or the return, -1 if none. actor_weights, critic_weights: final theta and eta, (seed, repeat, F).
     timings: compile_seconds, run_seconds (wall), cpu_seconds (process CPU while running).
     """
 
@@ -93,6 +129,14 @@ class Result:
     env_info: dict
     sigma: Optional[np.ndarray] = None
     sigma_grad_variance: Optional[np.ndarray] = None
+    grad_variance_per_action: Optional[np.ndarray] = None
+    grad_snr: Optional[np.ndarray] = None
+    unbiased_grad_variance: Optional[np.ndarray] = None
+    grad_cosine: Optional[np.ndarray] = None
+    grad_rel_error: Optional[np.ndarray] = None
+    probe_cosine: Optional[np.ndarray] = None
+    probe_rel_error: Optional[np.ndarray] = None
+    grad_snr_norm: Optional[np.ndarray] = None
 
     @property
     def diverged(self) -> bool:
@@ -118,6 +162,7 @@ class Result:
             reward_mean=float(mean), reward_ci95=float(half), last_epochs=int(min(last, epochs)),
             ci_units="seeds" if self.config.num_seeds > 1 else "repeats",
             num_runs=runs, diverged_runs=self.diverged_runs(),
+            divergence_bound=DIVERGENCE_BOUND,
             compile_seconds=self.timings["compile_seconds"],
             wall_seconds=self.timings["run_seconds"],
             cpu_seconds=self.timings["cpu_seconds"],
@@ -126,8 +171,14 @@ class Result:
             grad_variance_median=float(np.nanmedian(np.where(ok[..., None], self.grad_variance,
                                                              np.nan))) if ok.any() else math.nan,
         )
+        for name in ("grad_snr", "unbiased_grad_variance") + TRUTH_FIELDS:
+            if getattr(self, name) is not None:
+                out[f"{name}_median"] = float(np.nanmedian(np.where(
+                    ok[..., None], getattr(self, name), np.nan))) if ok.any() else math.nan
         if self.sigma_grad_variance is not None:  # sigma learned
-            final = per_unit(self.sigma[..., -1:], ok)[..., 0]
+            last_sigma = self.sigma[:, :, -1]   # (seed, repeat), or (..., D): their mean
+            last_sigma = last_sigma.mean(axis=-1) if last_sigma.ndim == 3 else last_sigma
+            final = per_unit(last_sigma[..., None], ok)[..., 0]
             out["sigma_last_epoch_mean"], out["sigma_last_epoch_ci95"] = map(float, t_ci95(final))
             out["sigma_grad_variance_median"] = float(np.nanmedian(np.where(
                 ok[..., None], self.sigma_grad_variance, np.nan))) if ok.any() else math.nan
@@ -153,18 +204,26 @@ class WeightMemoryError(ValueError):
             f"{self.bytes / 2**30:.1f} GiB, more than max_weight_bytes={limit / 2**30:.3g} GiB")
 
 
+
+def uses_general_path(cfg: Config, env) -> bool:
+    """The general path (`jaxmvd.general`) for parametrisations other than rbf, optimisers other
+    than sgd, or more than one action; else the factorised fast path (`_Run`)."""
+    return cfg.general or int(env.action_size) != 1
+
+
 def _env_spec(env, cfg: Config, max_weight_bytes: int = MAX_WEIGHT_BYTES):
     base = getattr(env, "unwrapped", env)
     if not all(hasattr(env, name) for name in ("reset", "step", "action_size")):
         raise ValueError(f"env={type(env).__name__} is not a brax Env: it needs reset, step and "
                          "action_size")
-    if env.action_size != 1:
-        raise ValueError(f"env action_size={env.action_size}; the Gaussian policy here needs 1")
+    if uses_general_path(cfg, env):
+        return _general_spec(env, cfg)
     low = getattr(base, "observation_low", None)
     high = getattr(base, "observation_high", None)
     if low is None or high is None:
         raise ValueError(f"env {type(base).__name__} has no observation_low/observation_high; "
-                         "the RBF features need finite observation bounds")
+                         "the RBF features need finite observation bounds: use policy and "
+                         "critic 'linear' or 'mlp' (--policy linear --critic linear)")
     low, high = np.asarray(low, np.float32), np.asarray(high, np.float32)
     if low.ndim != 1 or low.shape != high.shape or not np.all(np.isfinite(low) & np.isfinite(high)
                                                               & (high > low)):
@@ -179,6 +238,60 @@ def _env_spec(env, cfg: Config, max_weight_bytes: int = MAX_WEIGHT_BYTES):
     if 2 * 4 * cfg.rbf_per_dim ** len(low) * cfg.num_runs > max_weight_bytes:
         raise WeightMemoryError(cfg, len(low), max_weight_bytes)
     return low, high, int(length)
+
+
+def _general_spec(env, cfg: Config):
+    """The general path's checks: bounds only where an rbf parametrisation needs them, the
+    parameters (and optimiser states) of the chosen parametrisations within MAX_WEIGHT_BYTES."""
+    from jaxmvd import parametrisations
+    from jaxmvd.general import STATE_PER_PARAM
+    base = getattr(env, "unwrapped", env)
+    action_dim = int(env.action_size)
+    if action_dim < 1:
+        raise ValueError(f"env action_size={action_dim}; the Gaussian policy needs at least 1")
+    obs_dim = getattr(env, "observation_size", None)
+    if not isinstance(obs_dim, (int, np.integer)) or obs_dim < 1:
+        raise ValueError(f"env {type(base).__name__} has observation_size={obs_dim!r}; the "
+                         "general path needs a vector observation")
+    if cfg.mvd_branch_state != "current":
+        raise ValueError(f"mvd_branch_state={cfg.mvd_branch_state!r} is the fast path's only "
+                         f"(policy=critic='rbf', sgd, one action); use 'current' with "
+                         f"policy={cfg.policy!r}")
+    low = getattr(base, "observation_low", None)
+    high = getattr(base, "observation_high", None)
+    if low is not None and high is not None:
+        low, high = np.asarray(low, np.float32), np.asarray(high, np.float32)
+        if low.shape != (obs_dim,) or high.shape != (obs_dim,) or not np.all(
+                np.isfinite(low) & np.isfinite(high) & (high > low)):
+            low = high = None
+    else:
+        low = high = None
+    for what, name, out in (("policy", cfg.policy, action_dim), ("critic", cfg.critic, 1)):
+        parametrisations.check(name, what, cfg, int(obs_dim), low, high)
+    length = cfg.episode_length
+    if length is None:
+        length = getattr(base, "max_episode_steps", None)
+        if length is None:
+            raise ValueError(f"env {type(base).__name__} has no max_episode_steps; "
+                             "set episode_length")
+    floats = sum(parametrisations.num_params(name, cfg, int(obs_dim), out)
+                 * (1 + STATE_PER_PARAM[opt])
+                 for name, out, opt in ((cfg.policy, action_dim, cfg.actor_optimizer),
+                                        (cfg.critic, 1, cfg.critic_optimizer)))
+    weight_bytes = 4 * floats * cfg.num_runs
+    if weight_bytes > MAX_WEIGHT_BYTES:
+        raise ValueError(f"policy={cfg.policy!r}, critic={cfg.critic!r} hold {floats} floats per "
+                         f"run with their optimiser states ({weight_bytes / 2**30:.1f} GiB for "
+                         f"{cfg.num_runs} runs); at most {MAX_WEIGHT_BYTES / 2**30:.0f} GiB")
+    return low, high, int(length)
+
+
+def make_runner(cfg: Config, env) -> "_Run":
+    """The per-run program for cfg on env: the fast path `_Run`, or `jaxmvd.general.GeneralRun`."""
+    if uses_general_path(cfg, env):
+        from jaxmvd.general import GeneralRun
+        return GeneralRun(cfg, env, _env_spec(env, cfg))
+    return _Run(cfg, env)
 
 
 def check(cfg: Config, env=None, max_weight_bytes: int = MAX_WEIGHT_BYTES):
@@ -271,8 +384,9 @@ class _Run:
 
     def actor_scale(self, cfg, sigma):
         """1, or 1/c for MVD when mvd_constant=False (the authors' code omits c)."""
-        if cfg.estimator in est.MVD_KINDS and not cfg.mvd_constant:
-            return 1.0 / est.mvd_constant(sigma)
+        constant = est.get(cfg.estimator).constant
+        if constant is not None and not cfg.mvd_constant:
+            return 1.0 / constant(sigma)
         return 1.0
 
     def q_hat(self, cfg, rbf, value, state, t, continuation=None):
@@ -304,22 +418,19 @@ class _Run:
         The new sigma acts from the next step on.
         """
         w, state, g, mu, v, sigma, alive, ret = carry
-        t, slot, eps, weib, maxw = xs           # the step's random numbers, drawn up front
+        t, slot, eps, noise, std_noise = xs     # the step's random numbers, drawn up front
         alive = alive * (t < self.length)       # steps that pad the last block do nothing
-        kind, learn = cfg.estimator, _learns_sigma(cfg)
+        e, learn = est.get(cfg.estimator), _learns_sigma(cfg)
         phi_norm = rbf.norm(g)                  # grad_theta g(s_t) = grad_eta V(s_t) = phi(s_t)
 
         # Sample action a_t from pi; for MVD also compute a+, a- with a common random number
         # (and, for a learned sigma, a_M = mu + sigma M, a_N = mu + sigma N).
         a = est.gaussian_action(mu, sigma, eps)
-        branches = []
-        if kind in est.MVD_KINDS:
-            branches.append(est.mvd_actions(mu, sigma, weib))
-            if learn:
-                branches.append(est.std_mvd_actions(mu, sigma, maxw))
+        mean_branches, std_branches = e.branch_actions(mu, sigma, a, noise, std_noise)
+        branches = [b for b in (mean_branches, std_branches) if b is not None]
         actions = jnp.concatenate([a[None], *branches])
         from_next = cfg.mvd_branch_state == "next"  # static: the authors' code, not Algorithm 2
-        if kind in est.MVD_KINDS and from_next:
+        if branches and from_next:
             # mvd_branch_state "next": a_t from s_t, then the branches (still mu(s_t) +- sigma W,
             # and mu(s_t) + sigma M, N) from s_{t+1}: a second vmapped env.step.
             executed = self.env.step(state, actions[:1])
@@ -334,7 +445,7 @@ class _Run:
         k_buf, k_next = k_all[:-1], k_all[-1]   # phi(s_j) . phi(s'), phi(s_t) . phi(s')
         v_next = w.values(rbf, CRITIC, g_next, k_buf)  # V(s_{t+1}) (and V(s+-)), old critic
         keep = self.continuation(cfg, nxt.done, t)
-        if kind in est.MVD_KINDS and from_next:   # the branches' own continuation
+        if branches and from_next:              # the branches' own continuation
             keep = jnp.concatenate([keep[:1], self.branch_continuation(cfg, nxt.done[1:], t)])
         q = nxt.reward + cfg.gamma * keep * v_next   # Q(s_t, a) = r + gamma V(s')
         delta = q[0] - v                        # TD error
@@ -342,27 +453,24 @@ class _Run:
         # Critic update: eta <- eta + eps delta grad_eta V(s_t).
         c_eta = _step_size(cfg.critic_lr, alive * delta, phi_norm, cfg.max_grad_norm)
 
-        # Actor update: theta <- theta + eps [d/dmu Q-estimate] grad_theta g(s_t, theta).
+        # Actor update: theta <- theta + eps [d/dmu Q-estimate] grad_theta g(s_t, theta):
+        # SF (Algorithm 1) (Q - V(s)) (a - mu) / sigma^2, MVD (Algorithm 2) c (Q+ - Q-),
+        # pathwise dQ/da at a_t (`jaxmvd.estimators`).
         branch_step = c_eta if cfg.critic_first else 0.0
-        if kind in est.SF_KINDS:                # Algorithm 1: (Q - V(s)) (a - mu) / sigma^2
-            signal = est.score_function(q[0], a, mu, sigma, v if kind == "sf" else 0.0)
-        elif kind in est.MVD_KINDS:             # Algorithm 2: c (Q+ - Q-)
-            q_branch = q[1:] + cfg.gamma * keep[1:] * branch_step * k_next[1:]
-            signal = est.measure_valued(q_branch[0], q_branch[1], sigma)
-        else:                                   # pathwise: dQ/da at a_t
+        q_branch = q[1:] + cfg.gamma * keep[1:] * branch_step * k_next[1:]
+        dq_da = None
+        if e.pathwise:
             value = lambda gn: (w.values(rbf, CRITIC, gn[None])[0]  # noqa: E731
                                 + branch_step * rbf.kernel(g, gn))
             origin = jax.tree.map(lambda x: x[0], nxt) if from_next else state  # s_{t+1} or s_t
-            signal = jax.grad(self.q_hat(cfg, rbf, value, origin, t,
-                                         self.branch_continuation))(a)
+            dq_da = jax.grad(self.q_hat(cfg, rbf, value, origin, t, self.branch_continuation))(a)
+        n_mean = 0 if mean_branches is None else mean_branches.shape[0]
+        baseline = v if e.uses_baseline else 0.0
+        signal = e.mean.signal(est.Values(q[0], q_branch[:n_mean], dq_da, baseline),
+                               mu, sigma, a, noise)
         if learn:                               # the same Q-hat's estimate of dQ/dsigma
-            if kind in est.SF_KINDS:            # (Q - V(s)) ((a - mu)^2 - sigma^2) / sigma^3
-                signal_sigma = est.score_function_std(q[0], a, mu, sigma,
-                                                      v if kind == "sf" else 0.0)
-            elif kind in est.MVD_KINDS:         # (Q_M - Q_N) / sigma
-                signal_sigma = est.measure_valued_std(q_branch[2], q_branch[3], sigma)
-            else:                               # dQ/da (a - mu) / sigma
-                signal_sigma = est.pathwise_std(signal, a, mu, sigma)
+            signal_sigma = e.std.signal(est.Values(q[0], q_branch[n_mean:], dq_da, baseline),
+                                        mu, sigma, a, std_noise)
         signal = signal * self.actor_scale(cfg, sigma)
         c_theta = _step_size(cfg.actor_lr, alive * signal, phi_norm, cfg.max_grad_norm)
         if learn:  # log sigma <- max(log sigma + lr sigma dQ/dsigma, log sigma_final), as sigma e^c
@@ -391,14 +499,15 @@ class _Run:
         t = jnp.arange(blocks * BLOCK)
         k_step = jax.vmap(lambda i: jax.random.fold_in(key, i))(t)
         k_act, k_mvd = jnp.moveaxis(jax.vmap(jax.random.split)(k_step), 1, 0)
-        coupled = cfg.estimator != "mvd-uncoupled"
         eps = jax.vmap(est.normal_noise)(k_act)
-        w = jax.vmap(lambda k: est.weibull_noise(k, coupled))(k_mvd)
-        maxw = None                             # (M, N) for a learned sigma's MVD only
-        if _learns_sigma(cfg) and cfg.estimator in est.MVD_KINDS:
-            maxw = jax.vmap(lambda k: est.maxwell_noise(jax.random.fold_in(k, 2), coupled))(k_step)
+        e = est.get(cfg.estimator)            # its own draws: the mean's from k_mvd, a learned
+        mean_noise = std_noise = None           # sigma's from fold_in(step key, 2)
+        if e.mean.noise:
+            mean_noise = jax.vmap(lambda k: e.mean.noise(k, ()))(k_mvd)
+        if _learns_sigma(cfg) and e.std.noise:
+            std_noise = jax.vmap(lambda k: e.std.noise(jax.random.fold_in(k, 2), ()))(k_step)
         xs = jax.tree.map(lambda x: x.reshape((blocks, BLOCK) + x.shape[1:]),
-                          (t, t % BLOCK, eps, w, maxw))
+                          (t, t % BLOCK, eps, mean_noise, std_noise))
 
         def block(carry):
             b, theta, eta, *rest = carry
@@ -426,7 +535,8 @@ class _Run:
         updated: mu and V(s) at `state`, Q(s, a) one env step from `origin` (default `state`;
         probe "mixed": the previous episode's last state, as the authors' code does). With a
         learned sigma also that of as many estimates of dJ/dsigma (keys from
-        fold_in(key, grad_variance_samples), the stream after the mean's), else None."""
+        fold_in(key, grad_variance_samples), the stream after the mean's), else None. Third:
+        the same draws' unbiased_grad_variance and grad_snr (`Result`)."""
         g = rbf.factors(state.obs)
         mu, v = rbf.dot(theta, g), rbf.dot(eta, g)
         origin = state if origin is None else origin
@@ -434,14 +544,18 @@ class _Run:
         n = cfg.grad_variance_samples
         keys = jax.random.split(key, n)
         draws = jax.vmap(lambda k: est.gaussian_mean_grad(
-            cfg.estimator, q, mu, sigma, k, baseline=v))(keys)
+            cfg.estimator, q, mu, sigma, k, baseline=v))(keys)   # unbiased dJ/dmu estimates
         mean_var = jnp.var(draws * self.actor_scale(cfg, sigma), ddof=1)
+        # the unbiased estimates' variance (differs from mean_var by c^2 when the MVD's signal
+        # leaves c out), and their SNR |mean| / std (the same for the signal: a scale)
+        extra = dict(unbiased_grad_variance=jnp.var(draws, ddof=1),
+                     grad_snr=diagnostics.snr(draws))
         if not _learns_sigma(cfg):
-            return mean_var, None
+            return mean_var, None, extra
         keys = jax.random.split(jax.random.fold_in(key, n), n)
         draws = jax.vmap(lambda k: est.gaussian_std_grad(
             cfg.estimator, q, mu, sigma, k, baseline=v))(keys)
-        return mean_var, jnp.var(draws, ddof=1)
+        return mean_var, jnp.var(draws, ddof=1), extra
 
     def evaluate(self, cfg, rbf, theta, key):
         """One episode with the mean action mu(s) (Algorithm 1/2: "Evaluate policy")."""
@@ -454,9 +568,19 @@ class _Run:
                                           (0, self.env.reset(key), zero + 1.0, zero))
         return ret
 
-    def initial_carry(self, cfg, theta, eta, log_sigma, run_keys):
+    def feature_count(self, cfg):
+        """The RBF features per weight vector (the Result's env_info)."""
+        return self.rbf(cfg).num_features
+
+    def weights(self, cfg, theta):
+        """(N, F) NumPy: the lanes' weights without the padding."""
+        return np.asarray(self.rbf(cfg).unpad(theta))
+
+    def initial_carry(self, cfg, log_sigma, run_keys):
         """What `epoch` carries: (theta, eta, log sigma), and under probe "mixed" the previous
-        episode's last State (a placeholder before the first epoch, which uses its own s_0)."""
+        episode's last State (a placeholder before the first epoch, which uses its own s_0).
+        The weights start at zero."""
+        theta = eta = np.zeros((len(run_keys),) + self.rbf(cfg).shape, np.float32)
         if cfg.probe == "mixed":
             return theta, eta, log_sigma, jax.vmap(self.env.reset)(run_keys)
         return theta, eta, log_sigma
@@ -476,18 +600,19 @@ class _Run:
         origin = None                           # probe "frozen": the env stepped from s_0
         if cfg.probe == "mixed":                # from the previous episode's last state
             origin = jax.tree.map(lambda s0, s: jnp.where(i == 0, s0, s), state, last[0])
-        grad_var, sigma_grad_var = self.probe(cfg, rbf, theta, eta, state, sigma, k_probe, origin)
+        grad_var, sigma_grad_var, probe_extra = self.probe(cfg, rbf, theta, eta, state, sigma,
+                                                           k_probe, origin)
         theta, eta, sigma_end, ret, final = self.episode(cfg, rbf, sigma, theta, eta, state,
                                                          k_steps)
         eval_ret = self.evaluate(cfg, rbf, theta, k_eval)
-        finite = jnp.isfinite(ret) & jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(eta))
+        finite = within_bound(ret, theta, eta)
         # Named per-epoch outputs: each becomes a Result field of that name ("finite" becomes
         # diverged_epoch).
         out = dict(returns=ret, eval_returns=eval_ret, grad_variance=grad_var, finite=finite,
-                   sigma=jnp.asarray(sigma, jnp.float32))
+                   sigma=jnp.asarray(sigma, jnp.float32), **probe_extra)
         if learn:
             log_sigma = jnp.log(sigma_end)
-            out.update(finite=finite & jnp.isfinite(log_sigma), sigma_grad_variance=sigma_grad_var)
+            out.update(finite=finite & within_bound(log_sigma), sigma_grad_variance=sigma_grad_var)
         return (theta, eta, log_sigma) + ((final,) if cfg.probe == "mixed" else ()), out
 
     def chunk(self, cfg, lane_values, run_keys, carry, epoch_ids):
@@ -608,7 +733,8 @@ def _env_key(env, spec):
         ident = env
     except TypeError:
         ident = ("id", id(env))
-    return ident, low.tobytes(), high.tobytes(), length
+    bounds = tuple(None if x is None else x.tobytes() for x in (low, high))
+    return (ident,) + bounds + (length,)
 
 
 def _place_inputs(mesh, *inputs):
@@ -654,8 +780,8 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
     keys: (N,) run keys, one per lane. lane_values: Config leaf name -> (N,) values, one per lane
     (a sweep's points, cfg.num_runs lanes each); the other leaves are cfg's. group_lanes: the
     most lanes of a group (default: `_lane_layout`'s choice). Returns (outs, theta,
-    eta, timings): outs maps each of `_Run.epoch`'s output names to an (N, epochs) NumPy array,
-    theta and eta are the final weights (N, *rbf.shape).
+    eta, timings): outs maps each of `_Run.epoch`'s output names to an (N, epochs, ...) NumPy
+    array, theta and eta are the final weights (N, F), flattened (`runner.weights`).
     """
     lane_values = {k: _canonical(k, v) for k, v in (lane_values or {}).items()}
     n = keys.shape[0]
@@ -663,18 +789,16 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
     devices = tuple(jax.devices() if devices is None else devices)
     mesh = Mesh(np.array(devices), ("runs",))
     n_pad, groups = _lane_layout(n, cfg.num_runs, len(devices), group_lanes)
-    rbf = runner.rbf(cfg)
     if n_pad > n:  # padding lanes: more keys from the same root, the last lane's values
         keys = jnp.concatenate([keys, jax.random.split(keys[-1], n_pad - n)])
         lane_values = {k: np.concatenate([v, np.repeat(v[-1:], n_pad - n)])
                        for k, v in lane_values.items()}
-    zeros = np.zeros((n_pad,) + rbf.shape, np.float32)  # the weights start at zero
     # log sigma starts at log(sigma_init), the lane's own where a sweep varies it (it is only
     # carried through when sigma follows a schedule)
     sigma_init = lane_values.get("sigma_init", np.full(n_pad, cfg.sigma_init, np.float32))
     log_sigma = np.log(np.asarray(sigma_init, np.float64)).astype(np.float32)
     # host values, computed alike on every process
-    carry = jax.tree.map(np.asarray, runner.initial_carry(cfg, zeros, zeros, log_sigma, keys))
+    carry = jax.tree.map(np.asarray, runner.initial_carry(cfg, log_sigma, keys))
     lane_values, keys, carry = _place_inputs(mesh, lane_values, keys, carry)
 
     runs, everywhere = NamedSharding(mesh, P("runs")), NamedSharding(mesh, P())
@@ -685,7 +809,8 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
                  in_shardings=(everywhere,) + (runs,) * 3 + (everywhere,),
                  out_shardings=runs)
     lanes = (tuple(sorted((k, v.dtype) for k, v in lane_values.items())),
-             _env_key(env, (runner.low, runner.high, runner.length)), n_pad, groups, devices)
+             _env_key(env, (runner.low, runner.high, runner.length)), n_pad, groups, devices,
+             type(runner))
     compile_s, outs, wall, cpu = 0.0, [], 0.0, 0.0
     for start, size, phase in _chunks(cfg, chunk):  # a switch's phases: one program each
         args = _leaf_args(phase)
@@ -713,7 +838,7 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
                           elapsed=wall + compile_s, compile_seconds=compile_s, run_seconds=wall,
                           mean_return=float(finite.mean()) if finite.size else math.nan))
     outs = {name: np.concatenate([o[name] for o in outs], axis=1)[:n] for name in outs[0]}
-    theta, eta = _fetch_outputs(carry[:2])
+    theta, eta = (runner.weights(cfg, w) for w in _fetch_outputs(carry[:2]))
     # With several processes: the slowest process's wall time, the CPU time of all of them.
     timings = distributed.combine_timings(dict(compile_seconds=compile_s, run_seconds=wall,
                                                cpu_seconds=cpu), runs)
@@ -726,18 +851,18 @@ def _make_result(cfg: Config, outs: dict, theta, eta, timings: dict, runner: "_R
     s, r = cfg.num_seeds, cfg.num_repeats
     outs = dict(outs)
     bad = ~outs.pop("finite")
-    rbf = runner.rbf(cfg)
     base = getattr(env, "unwrapped", env)
+    low, high = (None if x is None else x.tolist() for x in (runner.low, runner.high))
     return Result(
         config=cfg,
-        **{name: x.reshape(s, r, -1) for name, x in outs.items()},
-        actor_weights=np.asarray(rbf.unpad(theta)).reshape(s, r, -1),
-        critic_weights=np.asarray(rbf.unpad(eta)).reshape(s, r, -1),
+        **{name: x.reshape((s, r) + x.shape[1:]) for name, x in outs.items()},
+        actor_weights=np.asarray(theta).reshape(s, r, -1),
+        critic_weights=np.asarray(eta).reshape(s, r, -1),
         diverged_epoch=np.where(bad.any(axis=1), bad.argmax(axis=1), -1).reshape(s, r),
         timings=dict(timings),
         env_info=dict(name=type(base).__name__, episode_length=runner.length,
-                      observation_low=runner.low.tolist(), observation_high=runner.high.tolist(),
-                      num_features=rbf.num_features),
+                      observation_low=low, observation_high=high,
+                      num_features=runner.feature_count(cfg)),
     )
 
 
@@ -778,7 +903,7 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     env = check(cfg, env, max_weight_bytes)
     _check_call(key, chunk_epochs, devices)
     _warn_if_one_core(devices)
-    runner = _Run(cfg, env)
+    runner = make_runner(cfg, env)
     keys = run_keys(key, cfg.num_seeds, cfg.num_repeats)
     outs, theta, eta, timings = _execute(cfg, keys, env, runner, devices=devices,
                                          chunk=chunk_epochs, callback=callback)
