@@ -217,7 +217,7 @@ def _env_spec(env, cfg: Config, max_weight_bytes: int = MAX_WEIGHT_BYTES):
         raise ValueError(f"env={type(env).__name__} is not a brax Env: it needs reset, step and "
                          "action_size")
     if uses_general_path(cfg, env):
-        return _general_spec(env, cfg)
+        return _general_spec(env, cfg, max_weight_bytes)
     low = getattr(base, "observation_low", None)
     high = getattr(base, "observation_high", None)
     if low is None or high is None:
@@ -240,9 +240,9 @@ def _env_spec(env, cfg: Config, max_weight_bytes: int = MAX_WEIGHT_BYTES):
     return low, high, int(length)
 
 
-def _general_spec(env, cfg: Config):
+def _general_spec(env, cfg: Config, max_weight_bytes: int = MAX_WEIGHT_BYTES):
     """The general path's checks: bounds only where an rbf parametrisation needs them, the
-    parameters (and optimiser states) of the chosen parametrisations within MAX_WEIGHT_BYTES."""
+    parameters (and optimiser states) of the chosen parametrisations within max_weight_bytes."""
     from jaxmvd import parametrisations
     from jaxmvd.general import STATE_PER_PARAM
     base = getattr(env, "unwrapped", env)
@@ -279,10 +279,11 @@ def _general_spec(env, cfg: Config):
                  for name, out, opt in ((cfg.policy, action_dim, cfg.actor_optimizer),
                                         (cfg.critic, 1, cfg.critic_optimizer)))
     weight_bytes = 4 * floats * cfg.num_runs
-    if weight_bytes > MAX_WEIGHT_BYTES:
+    if weight_bytes > max_weight_bytes:
         raise ValueError(f"policy={cfg.policy!r}, critic={cfg.critic!r} hold {floats} floats per "
                          f"run with their optimiser states ({weight_bytes / 2**30:.1f} GiB for "
-                         f"{cfg.num_runs} runs); at most {MAX_WEIGHT_BYTES / 2**30:.0f} GiB")
+                         f"{cfg.num_runs} runs); at most max_weight_bytes="
+                         f"{max_weight_bytes / 2**30:.3g} GiB")
     return low, high, int(length)
 
 
