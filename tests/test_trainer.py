@@ -447,14 +447,24 @@ def test_env_without_bounds_or_limit_raises():
     assert time.perf_counter() - t0 < 2.0
 
 
-def test_env_with_two_actions_raises():
-    class TwoActions(Delegating):
+def test_env_with_two_actions_takes_the_general_path_and_zero_actions_raise():
+    """D > 1 actions train on the general path (tests/test_general.py trains a 2-D point mass);
+    an env with no action is a one-line error."""
+    from jaxmvd.general import GeneralRun
+    from jaxmvd.trainer import make_runner
+
+    class Actions(Delegating):
+        size = 2
+
         @property
         def action_size(self):
-            return 2
+            return self.size
 
-    with pytest.raises(ValueError, match="action_size"):
-        train(SMALL, jax.random.key(0), env=TwoActions(envs.make("pendulum")))
+    env = Actions(envs.make("pendulum"))
+    assert isinstance(make_runner(SMALL, env), GeneralRun)
+    env.size = 0
+    with pytest.raises(ValueError, match="action_size=0"):
+        train(SMALL, jax.random.key(0), env=env)
 
 
 # ------------------------------------------------------------------------------------------------
