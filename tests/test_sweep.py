@@ -44,7 +44,7 @@ def test_grid_shapes_and_axes():
     assert g.actor_weights.shape == (2, 2, 2, 2, 1, 4**3)
     # every Result array, less sigma_grad_variance (sigma is not learned here: None in Result)
     assert set(g.arrays) == set(trainer.Result.__dataclass_fields__) - {
-        "config", "timings", "env_info", "sigma_grad_variance"}
+        "config", "timings", "env_info", "sigma_grad_variance", "grad_variance_per_action"}
     assert g.sigma.shape == g.returns.shape
     assert g.timings["computations"] == 2
     assert np.all(np.isfinite(g.returns))
