@@ -16,6 +16,13 @@ For each of the paper's four Table-2 cells (paper preset) it measures, through t
 - the ratio reference / ours per run-epoch: wall time for the same work (the target), wall time
   of the reference's training episodes alone against ours for the whole epoch (a lower bound),
   and CPU time (ours uses every core, the reference one).
+- the Numba loop (`benchmarks/reference_numba.py`, the `bench` extra), 30 runs in parallel over
+  runs on 2 threads (all cores) and on 1, timed in the same alternation; its compile time apart
+  (a cold compile in a fresh process with an empty numba cache, and this process's first call,
+  which loads numba's on-disk cache when it is warm). Without numba the Numba columns say
+  "skipped" and why;
+- the first `train` call of the Pendulum MVD cell in a fresh process (compile included), and in
+  a second fresh process through the persistent compilation cache (a temporary folder);
 Then, for Pendulum MVD, the time per run-epoch against the number of runs (1, 10, 30, 100, 300),
 and the arithmetic rate the trainer achieves (its multiply-adds per step, counted from the
 algorithm) beside a large jitted float32 matmul's on the same machine.
@@ -80,6 +87,12 @@ def main(argv=None) -> None:
     import jax.numpy as jnp
 
     import reference_numpy
+    try:
+        import reference_numba
+        numba_skipped = None
+    except ImportError as e:
+        reference_numba, numba_skipped = None, str(e).splitlines()[0]
+        print(f"# Numba column skipped: {numba_skipped}", flush=True)
     import jaxmvd
     from jaxmvd import Config, train
     from jaxmvd.output import cpu_model
@@ -103,18 +116,51 @@ def main(argv=None) -> None:
                     cpu_s_per_epoch=t["cpu_seconds"] / cfg.epochs,
                     reward=r.summary()["reward_mean"])
 
+    numba_compile = numba_cold_compile = None
+    if reference_numba is not None:
+        numba_cold_compile = cold_numba_compile()
+        numba_compile = reference_numba.compile()
+        print(f"# numba: cold compile {numba_cold_compile:.1f} s (fresh process, empty cache), "
+              f"this process's first call {numba_compile:.1f} s", flush=True)
+    first = fresh_process_calls()
+    print(f"# first train call in a fresh process (Pendulum MVD, 30 runs, incl. compile): "
+          f"{first['first_call_s']:.2f} s (compile {first['first_compile_s']:.2f} s); "
+          f"second process, persistent cache: {first['second_call_s']:.2f} s "
+          f"(compile {first['second_compile_s']:.2f} s)", flush=True)
+
+    def numba_timed(env, est, threads):
+        r = reference_numba.run(env, est, runs=30, epochs=args.epochs, seed=0, threads=threads)
+        return dict(wall_s=r["wall_s"], cpu_s=r["cpu_s"], threads=r["threads"],
+                    wall_s_per_run_epoch=r["wall_s_per_run_epoch"],
+                    cpu_s_per_run_epoch=r["cpu_s"] / (30 * args.epochs),
+                    reward=float(r["returns"][:, -min(100, args.epochs):].mean()))
+
     cells, total_wall = [], 0.0
     for env, est in CELLS:
         one = timed(Config.paper(env, est, num_seeds=1, num_repeats=1, epochs=args.epochs))
         # The 30-run cell and the reference alternate --repeats times; each side reports the
         # repeat with its median wall time, so that a slow spell of a shared machine counts
         # against both alike.
-        fulls, refs = [], []
+        fulls, refs, nb2, nb1 = [], [], [], []
         for _ in range(args.repeats):
             fulls.append(timed(Config.paper(env, est, epochs=args.epochs)))
+            if reference_numba is not None:
+                nb2.append(numba_timed(env, est, threads=os.cpu_count()))
+                nb1.append(numba_timed(env, est, threads=1))
             refs.append(reference_numpy.run(env, est, args.reference_epochs, seed=0))
         full = median_by(fulls, lambda r: r["wall_s"])
         ref = median_by(refs, lambda r: r["wall_s"])
+        numba_cell = None
+        if reference_numba is not None:
+            n2, n1 = (median_by(x, lambda r: r["wall_s"]) for x in (nb2, nb1))
+            numba_cell = dict(
+                all_threads=n2, one_thread=n1,
+                trainer_over_numba=full["wall_s_per_run_epoch"] / n2["wall_s_per_run_epoch"],
+                trainer_over_numba_1thread=full["wall_s_per_run_epoch"]
+                / n1["wall_s_per_run_epoch"],
+                all_threads_wall_s_per_run_epoch_all=[r["wall_s_per_run_epoch"] for r in nb2],
+                trainer_over_numba_paired=[f["wall_s_per_run_epoch"] / n["wall_s_per_run_epoch"]
+                                           for f, n in zip(fulls, nb2)])
         ratio = ref["s_per_epoch"] / full["wall_s_per_run_epoch"]
         total_wall += full["wall_s"] + full["compile_s"]
         cells.append(dict(env=env, estimator=est, one_run=one, runs30=full,
@@ -130,6 +176,7 @@ def main(argv=None) -> None:
                           paper_cpu_s_per_run=PAPER_CPU_S[(env, est)],
                           repeats=args.repeats,
                           runs30_wall_s_per_epoch_all=[r["wall_s_per_epoch"] for r in fulls],
+                          numba=numba_cell,
                           reference_s_per_epoch_all=[r["s_per_epoch"] for r in refs]))
         print(f"{env:11s} {est:3s}  1 run {one['wall_s_per_epoch'] * 1e3:7.3f} ms/epoch   "
               f"30 runs {full['wall_s_per_epoch'] * 1e3:7.2f} ms/epoch "
@@ -137,6 +184,11 @@ def main(argv=None) -> None:
               f"{full['wall_s'] + full['compile_s']:5.1f} s incl. {full['compile_s']:.1f} s "
               f"compile)   NumPy {ref['s_per_epoch'] * 1e3:6.2f} ms/epoch "
               f"({ref['train_s_per_epoch'] * 1e3:.2f} training)   x{ratio:6.1f}", flush=True)
+        if numba_cell is not None:
+            print(f"{'':16s}Numba {os.cpu_count()} threads "
+                  f"{numba_cell['all_threads']['wall_s_per_run_epoch'] * 1e3:6.3f}, 1 thread "
+                  f"{numba_cell['one_thread']['wall_s_per_run_epoch'] * 1e3:6.3f} ms/run-epoch; "
+                  f"trainer / Numba {numba_cell['trainer_over_numba']:.2f}", flush=True)
 
     scaling = []
     for n in args.runs:
@@ -171,7 +223,16 @@ def main(argv=None) -> None:
         ("Pendulum MVD at least 100x the NumPy reference per run-epoch (wall, same work)",
          pmvd["speedup_vs_reference"], 100.0, "x", ">="),
         ("All four cells (30 runs each) in at most 60 s together", total_wall, 60.0, "s", "<="),
+        ("First train call of Pendulum MVD in a fresh process at most 4 s, incl. compile",
+         first["first_call_s"], 4.0, "s", "<="),
+        ("Its compile at most 1.5 s", first["first_compile_s"], 1.5, "s", "<="),
+        ("A second process through the persistent cache within 2.5 s", first["second_call_s"],
+         2.5, "s", "<="),
     ]
+    if pmvd["numba"] is not None:
+        targets.append(("Pendulum MVD training at most 0.8x the Numba loop's time per run-epoch "
+                        f"on {os.cpu_count()} threads", pmvd["numba"]["trainer_over_numba"], 0.8,
+                        "x", "<="))
     targets = [dict(target=name, value=value, limit=limit, unit=unit,
                     met=bool(value <= limit if op == "<=" else value >= limit))
                for name, value, limit, unit, op in targets]
@@ -181,7 +242,10 @@ def main(argv=None) -> None:
     out = dict(machine=dict(cpu=cpu_model(), cores=os.cpu_count(), jax=jax.__version__,
                             devices=len(devices), platform=devices[0].platform),
                epochs=args.epochs, cells=cells, scaling=scaling,
-               all_cells_wall_s=total_wall, targets=targets,
+               all_cells_wall_s=total_wall, targets=targets, fresh_process=first,
+               numba=dict(skipped=numba_skipped, cold_compile_s=numba_cold_compile,
+                          first_call_s=numba_compile),
+               load_average=os.getloadavg(),
                arithmetic=dict(trainer_gflops=trainer_gflops, matmul_gflops=matmul_gflops,
                                macs_per_run_step=macs_per_step))
     md = markdown(out)
@@ -193,6 +257,45 @@ def main(argv=None) -> None:
         tmp.replace(folder / name)
     print()
     print(md)
+
+
+def cold_numba_compile() -> float:
+    """Seconds numba takes to compile benchmarks/reference_numba.py's kernels in a fresh process
+    with an empty cache (a temporary NUMBA_CACHE_DIR)."""
+    import subprocess
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        code = "import reference_numba as r; print(r.compile())"
+        out = subprocess.run([sys.executable, "-c", code], cwd=ROOT / "benchmarks", check=True,
+                             capture_output=True, text=True,
+                             env=dict(os.environ, NUMBA_CACHE_DIR=tmp))
+    return float(out.stdout.split()[-1])
+
+
+FRESH = """
+import json, sys, time
+t0 = time.perf_counter()
+import jaxmvd
+jaxmvd.enable_compilation_cache(sys.argv[1])
+r = jaxmvd.train(jaxmvd.Config.paper("pendulum", "mvd"), 0)
+print(json.dumps(dict(call_s=time.perf_counter() - t0, compile_s=r.timings["compile_seconds"])))
+"""
+
+
+def fresh_process_calls() -> dict:
+    """The Pendulum MVD paper cell (30 runs, 500 epochs) as a first `train` call of a fresh
+    process, twice, sharing a new persistent compilation cache: the first compiles, the second
+    loads. call_s counts from before `import jaxmvd` to the Result."""
+    import subprocess
+    import tempfile
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in ("first", "second"):
+            res = subprocess.run([sys.executable, "-c", FRESH, tmp], cwd=ROOT, check=True,
+                                 capture_output=True, text=True)
+            r = json.loads(res.stdout.strip().splitlines()[-1])
+            out[f"{name}_call_s"], out[f"{name}_compile_s"] = r["call_s"], r["compile_s"]
+    return out
 
 
 def median_by(items, key):
@@ -231,7 +334,7 @@ def markdown(out) -> str:
               "", "| target | measured | met |", "|---|---|---|"]
     for t in out["targets"]:
         met = "n/a (not 500 epochs)" if t["met"] is None else ("yes" if t["met"] else "**no**")
-        lines.append(f"| {t['target']} | {t['value']:.1f} {t['unit']} | {met} |")
+        lines.append(f"| {t['target']} | {t['value']:.2f} {t['unit']} | {met} |")
     lines += ["",
               "", "Pendulum MVD, time against the number of vmapped runs "
               f"({out['scaling'][0]['epochs']} epochs each):", "",
@@ -243,6 +346,33 @@ def markdown(out) -> str:
     lines += ["", f"Arithmetic: the trainer does {a['macs_per_run_step']} multiply-adds per run "
               f"and step (Pendulum MVD) and reaches {a['trainer_gflops']:.1f} GFLOP/s; a 2048x2048 "
               f"float32 matmul reaches {a['matmul_gflops']:.1f} GFLOP/s on the same machine."]
+    nb = out["numba"]
+    lines += ["", "Side by side, ms per run-epoch (30 runs; medians):", "",
+              "| cell | trainer | Numba, all threads | Numba, 1 thread | NumPy reference | "
+              "trainer / Numba (all threads) | trainer / Numba (1 thread) |",
+              "|---|---|---|---|---|---|---|"]
+    for c in out["cells"]:
+        f, n = c["runs30"], c["numba"]
+        nbs = (("skipped",) * 2 + ("-",) * 2) if n is None else (
+            f"{n['all_threads']['wall_s_per_run_epoch'] * 1e3:.3f}",
+            f"{n['one_thread']['wall_s_per_run_epoch'] * 1e3:.3f}",
+            f"{n['trainer_over_numba']:.2f}", f"{n['trainer_over_numba_1thread']:.2f}")
+        lines.append(f"| {c['env']} {c['estimator'].upper()} | "
+                     f"{f['wall_s_per_run_epoch'] * 1e3:.3f} | {nbs[0]} | {nbs[1]} | "
+                     f"{c['reference_s_per_epoch'] * 1e3:.2f} | {nbs[2]} | {nbs[3]} |")
+    if nb["skipped"]:
+        lines += ["", f"Numba columns skipped: {nb['skipped']}"]
+    else:
+        lines += ["", f"Numba's compile: {nb['cold_compile_s']:.1f} s cold (fresh process, "
+                  f"empty cache); {nb['first_call_s']:.1f} s for this process's first call "
+                  "(numba's on-disk cache, when warm). Not counted in its times above."]
+    fp = out["fresh_process"]
+    lines += ["", f"First `train` call of the Pendulum MVD cell in a fresh process: "
+              f"{fp['first_call_s']:.2f} s including import and compile "
+              f"({fp['first_compile_s']:.2f} s); a second process through the persistent "
+              f"cache: {fp['second_call_s']:.2f} s (compile {fp['second_compile_s']:.2f} s).",
+              "", "Load average (1, 5, 15 min) at the end: "
+              + ", ".join(f"{x:.2f}" for x in out["load_average"])]
     return "\n".join(lines) + "\n"
 
 
