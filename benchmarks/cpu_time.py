@@ -158,6 +158,7 @@ def main(argv=None) -> None:
                 trainer_over_numba=full["wall_s_per_run_epoch"] / n2["wall_s_per_run_epoch"],
                 trainer_over_numba_1thread=full["wall_s_per_run_epoch"]
                 / n1["wall_s_per_run_epoch"],
+                trainer_over_numba_cpu=full["cpu_s_per_run_epoch"] / n2["cpu_s_per_run_epoch"],
                 all_threads_wall_s_per_run_epoch_all=[r["wall_s_per_run_epoch"] for r in nb2],
                 trainer_over_numba_paired=[f["wall_s_per_run_epoch"] / n["wall_s_per_run_epoch"]
                                            for f, n in zip(fulls, nb2)])
@@ -347,19 +348,25 @@ def markdown(out) -> str:
               f"and step (Pendulum MVD) and reaches {a['trainer_gflops']:.1f} GFLOP/s; a 2048x2048 "
               f"float32 matmul reaches {a['matmul_gflops']:.1f} GFLOP/s on the same machine."]
     nb = out["numba"]
-    lines += ["", "Side by side, ms per run-epoch (30 runs; medians):", "",
+    lines += ["", "Side by side, ms per run-epoch, wall (CPU) (30 runs; medians; the NumPy "
+              "reference is one run):", "",
               "| cell | trainer | Numba, all threads | Numba, 1 thread | NumPy reference | "
-              "trainer / Numba (all threads) | trainer / Numba (1 thread) |",
+              "trainer / Numba (all threads): wall (CPU) | trainer / Numba (1 thread) |",
               "|---|---|---|---|---|---|---|"]
     for c in out["cells"]:
         f, n = c["runs30"], c["numba"]
         nbs = (("skipped",) * 2 + ("-",) * 2) if n is None else (
-            f"{n['all_threads']['wall_s_per_run_epoch'] * 1e3:.3f}",
-            f"{n['one_thread']['wall_s_per_run_epoch'] * 1e3:.3f}",
-            f"{n['trainer_over_numba']:.2f}", f"{n['trainer_over_numba_1thread']:.2f}")
+            f"{n['all_threads']['wall_s_per_run_epoch'] * 1e3:.3f} "
+            f"({n['all_threads']['cpu_s_per_run_epoch'] * 1e3:.3f})",
+            f"{n['one_thread']['wall_s_per_run_epoch'] * 1e3:.3f} "
+            f"({n['one_thread']['cpu_s_per_run_epoch'] * 1e3:.3f})",
+            f"{n['trainer_over_numba']:.2f} ({n['trainer_over_numba_cpu']:.2f})",
+            f"{n['trainer_over_numba_1thread']:.2f}")
         lines.append(f"| {c['env']} {c['estimator'].upper()} | "
-                     f"{f['wall_s_per_run_epoch'] * 1e3:.3f} | {nbs[0]} | {nbs[1]} | "
-                     f"{c['reference_s_per_epoch'] * 1e3:.2f} | {nbs[2]} | {nbs[3]} |")
+                     f"{f['wall_s_per_run_epoch'] * 1e3:.3f} ({f['cpu_s_per_run_epoch'] * 1e3:.3f})"
+                     f" | {nbs[0]} | {nbs[1]} | "
+                     f"{c['reference_s_per_epoch'] * 1e3:.2f} ({c['reference_cpu_s_per_epoch'] * 1e3:.2f})"
+                     f" | {nbs[2]} | {nbs[3]} |")
     if nb["skipped"]:
         lines += ["", f"Numba columns skipped: {nb['skipped']}"]
     else:

@@ -270,79 +270,89 @@ def values(w, gs, nstates, out):
         out[j] *= _KAPPA
 
 
+# The passes over a weight tensor: w seen as (A, B * PAD), each a-row of 240 contiguous floats,
+# against the outer products of the states' last two factors (240 floats each, formed once per
+# call). The sums over a row are reductions that LLVM vectorises only when it may reassociate
+# them, hence fastmath's reassoc and contract (no nnan / ninf: divergence must stay visible).
+FAST = {"reassoc", "contract", "nsz", "arcp"}
+
+
 @njit(cache=True, inline="always")
+def _outer2(g, out):
+    """out[b * PAD + c] = g[1, b] g[2, c], the last two factors' outer product."""
+    for b in range(RBF_PER_DIM):
+        for c in range(PAD):
+            out[b * PAD + c] = g[1, b] * g[2, c]
+
+
+@njit(cache=True, fastmath=FAST)
 def update_and_values3(w, coef, gu, gs, out):
     """w += coef phi(u) (u given by its factors gu), and out[j] = (updated w) . phi(x_j) for the
-    three states gs[0..2], in one pass over w: each (a, b) row of 16 floats is updated and
-    contracted with the three states' factors while it is in registers (the critic's pass of an
-    MVD step: V(s'), V(s'+), V(s'-))."""
-    A, B = w.shape[0], w.shape[1]
-    acc0, acc1, acc2 = (np.zeros(PAD, np.float32), np.zeros(PAD, np.float32),
-                        np.zeros(PAD, np.float32))
+    three states gs[0..2], in one pass over w: each entry is updated and contracted with the
+    three states' factors while it is in registers (the critic's pass of an MVD step: V(s'),
+    V(s'+), V(s'-))."""
+    A, n = w.shape[0], RBF_PER_DIM * PAD
+    flat = w.reshape(A, n)
+    u, h0, h1, h2 = (np.empty(n, np.float32), np.empty(n, np.float32), np.empty(n, np.float32),
+                     np.empty(n, np.float32))
+    _outer2(gu, u)
+    _outer2(gs[0], h0)
+    _outer2(gs[1], h1)
+    _outer2(gs[2], h2)
     o0, o1, o2 = F32(0.0), F32(0.0), F32(0.0)
     cu = coef * _KAPPA
     for a in range(A):
         ua = cu * gu[0, a]
-        acc0[:] = 0
-        acc1[:] = 0
-        acc2[:] = 0
-        for b in range(B):
-            uab = ua * gu[1, b]
-            g0 = gs[0, 0, a] * gs[0, 1, b]
-            g1 = gs[1, 0, a] * gs[1, 1, b]
-            g2 = gs[2, 0, a] * gs[2, 1, b]
-            row = w[a, b]
-            for c in range(PAD):
-                x = row[c] + uab * gu[2, c]
-                row[c] = x
-                acc0[c] += g0 * x
-                acc1[c] += g1 * x
-                acc2[c] += g2 * x
-        for c in range(PAD):
-            o0 += acc0[c] * gs[0, 2, c]
-            o1 += acc1[c] * gs[1, 2, c]
-            o2 += acc2[c] * gs[2, 2, c]
+        row = flat[a]
+        s0, s1, s2 = F32(0.0), F32(0.0), F32(0.0)
+        for i in range(n):
+            x = row[i] + ua * u[i]
+            row[i] = x
+            s0 += h0[i] * x
+            s1 += h1[i] * x
+            s2 += h2[i] * x
+        o0 += gs[0, 0, a] * s0
+        o1 += gs[1, 0, a] * s1
+        o2 += gs[2, 0, a] * s2
     out[0], out[1], out[2] = o0 * _KAPPA, o1 * _KAPPA, o2 * _KAPPA
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FAST)
 def update_and_value(w, coef, gu, g):
     """w += coef phi(u), and (updated w) . phi(x) for the factors g of x, in one pass over w."""
-    A, B = w.shape[0], w.shape[1]
-    acc = np.zeros(PAD, np.float32)
+    A, n = w.shape[0], RBF_PER_DIM * PAD
+    flat = w.reshape(A, n)
+    u, h = np.empty(n, np.float32), np.empty(n, np.float32)
+    _outer2(gu, u)
+    _outer2(g, h)
     out = F32(0.0)
     cu = coef * _KAPPA
     for a in range(A):
         ua = cu * gu[0, a]
-        acc[:] = 0
-        for b in range(B):
-            uab = ua * gu[1, b]
-            gab = g[0, a] * g[1, b]
-            row = w[a, b]
-            for c in range(PAD):
-                x = row[c] + uab * gu[2, c]
-                row[c] = x
-                acc[c] += gab * x
-        for c in range(PAD):
-            out += acc[c] * g[2, c]
+        row = flat[a]
+        s = F32(0.0)
+        for i in range(n):
+            x = row[i] + ua * u[i]
+            row[i] = x
+            s += h[i] * x
+        out += g[0, a] * s
     return out * _KAPPA
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FAST)
 def value(w, g):
     """w . phi(x) for the factors g of x."""
-    A, B = w.shape[0], w.shape[1]
-    acc = np.zeros(PAD, np.float32)
+    A, n = w.shape[0], RBF_PER_DIM * PAD
+    flat = w.reshape(A, n)
+    h = np.empty(n, np.float32)
+    _outer2(g, h)
     out = F32(0.0)
     for a in range(A):
-        acc[:] = 0
-        for b in range(B):
-            gab = g[0, a] * g[1, b]
-            row = w[a, b]
-            for c in range(PAD):
-                acc[c] += gab * row[c]
-        for c in range(PAD):
-            out += acc[c] * g[2, c]
+        row = flat[a]
+        s = F32(0.0)
+        for i in range(n):
+            s += h[i] * row[i]
+        out += g[0, a] * s
     return out * _KAPPA
 
 
