@@ -513,6 +513,12 @@ def run_keys(key, num_seeds: int, num_repeats: int):
 # Inside each device's share the lanes run in groups of at most GROUP_LANES (`grouped_chunk`).
 # Measured on 2 CPU cores, Pendulum MVD paper preset (see benchmarks/sweep.py).
 GROUP_LANES = 32
+# XLA's compiler options for programs on CPU devices. Region-based copy insertion drops the
+# copies XLA's default inserts for loop-carried buffers (the training step's buffer of factors
+# was copied twice a step): Pendulum MVD paper cell, 30 runs, thunks per training step 44 -> 36
+# and per epoch and device 12 559 -> 10 683 (`python benchmarks/thunks.py`); the arithmetic is
+# untouched, bit for bit (tests/test_compile_options.py).
+CPU_COMPILER_OPTIONS = {"xla_cpu_copy_insertion_use_region_analysis": True}
 # Compiled executables of this process, keyed by everything that changes the program; a call
 # that differs only in leaf values (actor_lr, gamma, ...) reuses its entry. Oldest out first.
 _COMPILED: "collections.OrderedDict" = collections.OrderedDict()
@@ -624,6 +630,13 @@ def _warn_if_one_core(devices) -> None:
         warnings.warn(message, RuntimeWarning, stacklevel=3)
 
 
+def _compiler_options(devices) -> Optional[dict]:
+    """CPU_COMPILER_OPTIONS for a program on CPU devices, else None (XLA's defaults)."""
+    if CPU_COMPILER_OPTIONS and all(d.platform == "cpu" for d in devices):
+        return dict(CPU_COMPILER_OPTIONS)
+    return None
+
+
 def _chunks(cfg: Config, chunk: int) -> list:
     """[(first epoch, number of epochs, Config)] of the jitted chunks: each phase of
     `cfg.phases()` (one, or two around a switch) cut into chunks of at most `chunk` epochs."""
@@ -679,7 +692,8 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
             + (size,)
         if key not in _COMPILED:
             t0 = time.perf_counter()
-            _COMPILED[key] = (fn.lower(args, lane_values, keys, carry, ids).compile(), env)
+            _COMPILED[key] = (fn.lower(args, lane_values, keys, carry, ids).compile(
+                compiler_options=_compiler_options(devices)), env)
             compile_s += time.perf_counter() - t0
             while len(_COMPILED) > MAX_COMPILED:
                 _COMPILED.popitem(last=False)
