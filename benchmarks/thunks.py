@@ -107,6 +107,8 @@ def main(argv=None) -> None:
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --xla_dump_to={dump} "
                                "--xla_dump_hlo_as_text --xla_dump_hlo_pass_re=^$")
     sys.path.insert(0, str(ROOT))
+    import jax
+
     import jaxmvd
     from jaxmvd import Config, train
 
@@ -127,7 +129,7 @@ def main(argv=None) -> None:
             yield from walk(c)
 
     print(f"# {cfg.env} {cfg.estimator}, paper preset, {cfg.num_runs} runs on "
-          f"{len(jaxmvd.trainer.jax.devices())} devices; optimised HLO: {files[-1].name}")
+          f"{len(jax.devices())} devices; optimised HLO: {files[-1].name}")
     print("# loop tree: thunks per execution of each body (and of its condition)")
     for row in walk(root):
         kinds = ", ".join(f"{k} {v}" for k, v in row["counts"].most_common())
