@@ -211,6 +211,18 @@ def uses_general_path(cfg: Config, env) -> bool:
     return cfg.general or int(env.action_size) != 1
 
 
+def _episode_length(env, cfg: Config) -> int:
+    """cfg.episode_length, else the env's own max_episode_steps (one-line error if neither)."""
+    if cfg.episode_length is not None:
+        return int(cfg.episode_length)
+    base = getattr(env, "unwrapped", env)
+    length = getattr(base, "max_episode_steps", None)
+    if length is None:
+        raise ValueError(f"env {type(base).__name__} has no max_episode_steps; "
+                         "set episode_length")
+    return int(length)
+
+
 def _env_spec(env, cfg: Config, max_weight_bytes: int = MAX_WEIGHT_BYTES):
     base = getattr(env, "unwrapped", env)
     if not all(hasattr(env, name) for name in ("reset", "step", "action_size")):
@@ -229,12 +241,7 @@ def _env_spec(env, cfg: Config, max_weight_bytes: int = MAX_WEIGHT_BYTES):
                                                               & (high > low)):
         raise ValueError(f"observation bounds low={low.tolist()} high={high.tolist()} must be "
                          "finite vectors with high > low")
-    length = cfg.episode_length
-    if length is None:
-        length = getattr(base, "max_episode_steps", None)
-        if length is None:
-            raise ValueError(f"env {type(base).__name__} has no max_episode_steps; "
-                             "set episode_length")
+    length = _episode_length(env, cfg)
     if 2 * 4 * cfg.rbf_per_dim ** len(low) * cfg.num_runs > max_weight_bytes:
         raise WeightMemoryError(cfg, len(low), max_weight_bytes)
     return low, high, int(length)
@@ -268,12 +275,7 @@ def _general_spec(env, cfg: Config, max_weight_bytes: int = MAX_WEIGHT_BYTES):
         low = high = None
     for what, name, out in (("policy", cfg.policy, action_dim), ("critic", cfg.critic, 1)):
         parametrisations.check(name, what, cfg, int(obs_dim), low, high)
-    length = cfg.episode_length
-    if length is None:
-        length = getattr(base, "max_episode_steps", None)
-        if length is None:
-            raise ValueError(f"env {type(base).__name__} has no max_episode_steps; "
-                             "set episode_length")
+    length = _episode_length(env, cfg)
     floats = sum(parametrisations.num_params(name, cfg, int(obs_dim), out)
                  * (1 + STATE_PER_PARAM[opt])
                  for name, out, opt in ((cfg.policy, action_dim, cfg.actor_optimizer),

@@ -125,7 +125,8 @@ def test_gymnax_missing_names_the_extra():
 
 def test_gymnax_env_reaches_the_trainer():
     """gymnax's Pendulum-v1 declares finite bounds and one action: the RBF trainer trains it.
-    Reacher has two actions and no bounds: the trainer's own one-line error, not a traceback."""
+    Reacher has two actions and no bounds: it takes the general path, where the default rbf
+    policy's one-line error says to use "linear" or "mlp", not a traceback."""
     pytest.importorskip("gymnax")
     cfg = Config(env="gymnax:Pendulum-v1", estimator="mvd", num_seeds=2, num_repeats=1,
                  epochs=3, rbf_per_dim=5)
@@ -134,7 +135,8 @@ def test_gymnax_env_reaches_the_trainer():
     assert result.env_info["episode_length"] == 200
     with pytest.raises(ValueError) as err:
         train(cfg.replace(env="gymnax:Reacher-misc"), jax.random.key(0))
-    assert "action_size=2" in str(err.value) and "\n" not in str(err.value)
+    assert "needs finite observation bounds" in str(err.value) and "'linear' or 'mlp'" in \
+        str(err.value) and "\n" not in str(err.value)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -212,7 +214,8 @@ def cli(*args, timeout=300):
     (("jaxmvd.run", "--env", "brax:inverted_pendulum", "--estimator", "sf"),
      "env BraxEnv has no observation_low/observation_high"),
     (("jaxmvd.sweep", "--env", "lqr-4x2,pendulum", "--estimator", "mvd"),
-     "env action_size=2; the Gaussian policy here needs 1 (sweep point env='lqr-4x2'"),
+     "policy='rbf' needs finite observation bounds (observation_low/observation_high), which "
+     "this env has not: use 'linear' or 'mlp' (sweep point env='lqr-4x2'"),
     (("jaxmvd.run", "--env", "gym:Pendulum-v1"), "unknown env 'gym:Pendulum-v1'; allowed: "),
 ])
 def test_cli_env_ids_reach_the_trainer(args, message):

@@ -17,12 +17,8 @@ MLP = dict(policy="mlp", critic="mlp", hidden=(16,), actor_optimizer="adam",
 
 
 def _run_cli(argv, capsys):
-    try:
-        code = main(list(map(str, argv)))
-    except SystemExit as exit_:
-        code = exit_.code
-    out, err = capsys.readouterr()
-    return code, out, err
+    from tests.test_cli import _main_in_process
+    return _main_in_process(main, argv, capsys)
 
 
 @pytest.mark.parametrize("env_name", ["lqr-1d", "lqr-4x2"])

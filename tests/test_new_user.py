@@ -30,13 +30,8 @@ TINY = ["--seeds", "2", "--repeats", "1", "--epochs", "3", "--rbf-per-dim", "3",
 
 def _main(module, argv, capsys):
     """(exit status, stdout, stderr) of `python -m jaxmvd.<module> argv`, called in-process."""
-    main = __import__(f"jaxmvd.{module}", fromlist=["main"]).main
-    try:
-        code = main(list(map(str, argv)))
-    except SystemExit as exit_:
-        code = exit_.code
-    out, err = capsys.readouterr()
-    return code, out, err
+    from tests.test_cli import _main_in_process
+    return _main_in_process(__import__(f"jaxmvd.{module}", fromlist=["main"]).main, argv, capsys)
 
 
 def _one_line_usage(code, out, err, flag):

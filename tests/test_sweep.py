@@ -42,9 +42,11 @@ def test_grid_shapes_and_axes():
     assert g.returns.shape == g.eval_returns.shape == g.grad_variance.shape == (2, 2, 2, 2, 1, 3)
     assert g.diverged_epoch.shape == (2, 2, 2, 2, 1)
     assert g.actor_weights.shape == (2, 2, 2, 2, 1, 4**3)
-    # every Result array, less sigma_grad_variance (sigma is not learned here: None in Result)
+    # every Result array, less sigma_grad_variance (sigma is not learned here: None in Result),
+    # the general path's per-action variance and the gradient truth (no exact gradient here)
     assert set(g.arrays) == set(trainer.Result.__dataclass_fields__) - {
-        "config", "timings", "env_info", "sigma_grad_variance", "grad_variance_per_action"}
+        "config", "timings", "env_info", "sigma_grad_variance", "grad_variance_per_action",
+        *trainer.TRUTH_FIELDS}
     assert g.sigma.shape == g.returns.shape
     assert g.timings["computations"] == 2
     assert np.all(np.isfinite(g.returns))
