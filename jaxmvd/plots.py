@@ -321,10 +321,6 @@ def plot_grad_snr(results: Sequence, path, *, title=None) -> None:
     geometric mean and its 95% CI)."""
     fig, ax = plt.subplots(figsize=FIGSIZE)
     draw_log_variance(results, ax, "grad_snr", title=title)
-    cfg = results[0].config
-    ax.set_title(title or f"{env_label(cfg.env)}: signal-to-noise ratio of the gradient "
-                          f"estimator\n{runs_text(cfg)}", fontsize="medium")
-    ax.set_ylabel(f"|mean| / std of dJ/dμ ({cfg.grad_variance_samples} estimates)")
     _save(fig, path)
 
 
@@ -333,10 +329,6 @@ def plot_unbiased_grad_variance(results: Sequence, path, *, title=None) -> None:
     (`Result.unbiased_grad_variance`: with c, where an MVD signal leaves it out)."""
     fig, ax = plt.subplots(figsize=FIGSIZE)
     draw_log_variance(results, ax, "unbiased_grad_variance", title=title)
-    cfg = results[0].config
-    ax.set_title(title or f"{env_label(cfg.env)}: variance of the unbiased dJ/dμ estimates "
-                          f"(with c)\n{runs_text(cfg)}", fontsize="medium")
-    ax.set_ylabel(f"variance of dJ/dμ, with c ({cfg.grad_variance_samples} estimates)")
     _save(fig, path)
 
 
@@ -373,10 +365,8 @@ def plot_gradient_truth(results: Sequence, path, *, title=None) -> None:
     left.set_title(f"{env_label(cfg.env)}: direction against the truth", fontsize="medium")
     left.grid(alpha=0.3)
     left.legend(fontsize="small", loc="best")
-    draw_log_variance([r for r in results if has_truth(r)], right, "grad_snr_norm")
-    right.set_ylabel(f"||mean|| / sqrt(tr Cov) ({cfg.grad_variance_samples} episode estimates)")
-    right.set_title(f"signal-to-noise ratio of the episode estimates\n{runs_text(cfg)}",
-                    fontsize="medium")
+    draw_log_variance([r for r in results if has_truth(r)], right, "grad_snr_norm",
+                      title=f"signal-to-noise ratio of the episode estimates\n{runs_text(cfg)}")
     if title:
         fig.suptitle(title)
     _save(fig, path)
@@ -390,6 +380,18 @@ def differs_from_signal(result) -> bool:
     kinds = {cfg.estimator, cfg.switch_estimator} - {None}
     return (getattr(result, "unbiased_grad_variance", None) is not None
             and not cfg.mvd_constant and bool(kinds & set(MVD_KINDS)))
+
+
+# What each per-epoch array drawn on a log axis is: (the title's words, the y label's quantity).
+LOG_LINES = {
+    "grad_variance": ("gradient-estimator variance", "variance of dJ/dμ"),
+    "sigma_grad_variance": ("variance of the dJ/dσ estimator", "variance of dJ/dσ"),
+    "grad_snr": ("signal-to-noise ratio of the gradient estimator", "|mean| / std of dJ/dμ"),
+    "unbiased_grad_variance": ("variance of the unbiased dJ/dμ estimates (with c)",
+                               "variance of dJ/dμ, with c"),
+    "grad_snr_norm": ("signal-to-noise ratio of the episode estimates",
+                      "||mean|| / sqrt(tr Cov)"),
+}
 
 
 def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, title=None,
@@ -416,7 +418,7 @@ def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, tit
         _band(ax, epochs, 10 ** (mean - half), 10 ** (mean + half), color, edge_alpha=0.4)
         ax.plot(epochs, 10 ** mean, color=color, linewidth=1.2, linestyle=style, label=label)
     cfg = results[0].config
-    which = "μ" if attr == "grad_variance" else "σ"
+    what, quantity = LOG_LINES[attr]
     ax.set_yscale("log")
     limits = bulk_log_limits(means, halves)
     caption = "line: geometric mean over runs per epoch; band: its 95% CI over seeds"
@@ -427,10 +429,10 @@ def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, tit
             import textwrap
             caption += "\n" + textwrap.fill(
                 f"y range from the bulk of each line; outside it: {clipped}", 95)
-    what = "gradient-estimator variance" if which == "μ" else "variance of the dJ/dσ estimator"
     ax.set_title(title or f"{env_label(cfg.env)}: {what}\n{runs_text(cfg)}", fontsize="medium")
     ax.set_xlabel("epoch (training episode)")
-    ax.set_ylabel(f"variance of dJ/d{which} ({cfg.grad_variance_samples} estimates)")
+    ax.set_ylabel(f"{quantity} ({cfg.grad_variance_samples} {'episode ' * (attr == 'grad_snr_norm')}"
+                  "estimates)")
     ax.grid(alpha=0.3)
     # below the axes, so that it covers no curve
     ax.legend(fontsize="x-small", loc="upper center", bbox_to_anchor=(0.5, -0.16),
