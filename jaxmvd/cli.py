@@ -22,13 +22,13 @@ import warnings
 from pathlib import Path
 
 from jaxmvd import distributed
-from jaxmvd.config import (ACTIVATIONS, BRANCH_STATES, MAX_WEIGHT_BYTES, OPTIMIZERS,
+from jaxmvd.config import (ACTIVATIONS, ALGORITHMS, BRANCH_STATES, MAX_WEIGHT_BYTES, OPTIMIZERS,
                            PARAMETRISATIONS, PROBES, SIGMA_SCHEDULES, Config)
 from jaxmvd.distributed import DEFAULT_AUTO_TIMEOUT, DEFAULT_TIMEOUT, parse_address
 from jaxmvd.estimators import ESTIMATORS, check_kind
 from jaxmvd.plots import plural, runs_text
 
-PRESETS = ("paper", "authors", "none")
+PRESETS = ("paper", "authors", "a2c", "none")
 # Flags whose name is not the field's name with dashes.
 FLAG_NAMES = {"num_seeds": "seeds", "num_repeats": "repeats"}
 FIELD_HELP = {
@@ -72,10 +72,19 @@ FIELD_HELP = {
     "actor_optimizer": "optax optimiser of the actor (and of a learned log sigma), scaled by "
                        "--actor-lr",
     "critic_optimizer": "optax optimiser of the critic, scaled by --critic-lr",
+    "algorithm": "'ac', the paper's one-sample online actor-critic (an epoch is an episode), "
+                 "or 'a2c', the batched advantage actor-critic (jaxmvd.a2c; --preset a2c "
+                 "gives its usual settings)",
+    "num_envs": "a2c: envs stepped side by side in each run",
+    "rollout_length": "a2c: steps of each env per update",
+    "gae_lambda": "a2c: GAE(lambda) of the critic's targets and SF's advantages (0 = one-step "
+                  "TD target, 1 = the return)",
+    "normalize_advantage": "a2c: normalise SF's advantages (and MVD's Q+ - Q-) over the batch",
+    "branch_horizon": "a2c: steps each MVD branch runs under the policy before it bootstraps",
 }
 # str fields with a fixed set of values: the flag offers exactly these
 CHOICES = {"sigma_schedule": SIGMA_SCHEDULES, "mvd_branch_state": BRANCH_STATES,
-           "probe": PROBES}
+           "probe": PROBES, "algorithm": ALGORITHMS}
 # the general path's fields (`jaxmvd.general`): str choices, and the MLP's layer sizes
 GENERAL_CHOICES = {"policy": PARAMETRISATIONS, "critic": PARAMETRISATIONS,
                    "activation": ACTIVATIONS, "actor_optimizer": OPTIMIZERS,
@@ -298,10 +307,12 @@ def add_config_flags(parser: argparse.ArgumentParser, exclude=(), lists: bool = 
 
 
 def add_common_flags(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--preset", choices=PRESETS, default="paper",
+    parser.add_argument("--preset", choices=PRESETS, default=None,
                         help="defaults for the flags not given: the paper's Table 2 settings "
                              "(Config.paper), the authors' public code with its slips "
-                             "(Config.authors_code) or Config's own (default: paper)")
+                             "(Config.authors_code), the batched actor-critic's usual settings "
+                             "(Config.a2c) or Config's own (default: paper, or a2c when "
+                             "--algorithm a2c is given)")
     parser.add_argument("--seed", type=_parse_int, default=0,
                         help="root PRNG seed; run (seed i, repeat j) uses "
                              "fold_in(fold_in(key, i), j) (default: 0)")
@@ -346,6 +357,8 @@ def preset_config(preset: str, **fields) -> Config:
     command builds its cells here, so one preset means one config everywhere."""
     if preset == "authors":
         return Config.authors_code(**fields)
+    if preset == "a2c":
+        return Config.a2c(**fields)
     return Config.paper(**fields) if preset == "paper" else Config(**fields)
 
 
@@ -896,6 +909,10 @@ def start_command(build, argv):
     `jaxmvd.backend.use_all_cores`.) Returns (args, prog)."""
     parser = build()
     args = parser.parse_args(argv)
+    if getattr(args, "preset", "") is None:  # --algorithm a2c alone brings a2c's settings
+        algorithm = getattr(args, "algorithm", None)
+        algorithms = algorithm if isinstance(algorithm, tuple) else (algorithm,)
+        args.preset = "a2c" if "a2c" in algorithms else "paper"
     quiet_nan_statistics()
     use_compile_cache(args)
     return args, parser.prog

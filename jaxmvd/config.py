@@ -27,6 +27,12 @@ PROBES = ("frozen", "mixed")
 PARAMETRISATIONS = ("rbf", "linear", "mlp")
 ACTIVATIONS = ("tanh", "relu")
 OPTIMIZERS = ("sgd", "adam", "rmsprop")
+# The learning algorithms: the paper's one-sample online actor-critic (`jaxmvd.trainer`,
+# `jaxmvd.general`) and the batched advantage actor-critic (`jaxmvd.a2c`).
+ALGORITHMS = ("ac", "a2c")
+# Fields that only algorithm "a2c" reads (an "ac" config must leave them at their defaults).
+A2C_FIELDS = ("num_envs", "rollout_length", "gae_lambda", "normalize_advantage",
+              "branch_horizon")
 # The weights of one run are two float32 tensors of rbf_per_dim ** obs_dim entries.
 MAX_WEIGHT_BYTES = 8 * 2**30
 
@@ -88,6 +94,20 @@ class Config:
       leaves, so a sweep over them compiles once); max_grad_norm clips each step first
       (optax.clip_by_global_norm). A learned sigma's log sigma steps with the actor's
       optimiser at sigma_lr.
+    algorithm: "ac", the paper's one-sample online actor-critic (an epoch is one training
+      episode), or "a2c", the batched advantage actor-critic of `jaxmvd.a2c` (an epoch is
+      ceil(L / rollout_length) updates, L the episode length). The following fields are a2c's
+      only (an "ac" config must leave them at their defaults):
+    num_envs: the envs each run steps side by side (a2c).
+    rollout_length: the steps of each env per update (a2c).
+    gae_lambda: the critic's targets and SF's advantages are GAE(lambda): 0 the one-step TD
+      target, 1 the return to the rollout's end (a2c; a leaf, so a sweep over it compiles once).
+    normalize_advantage: SF's advantages (w - mean) / std over the batch, MVD's differences
+      Q+ - Q- divided by their batch std per coordinate (a2c; a leaf bool).
+    branch_horizon: H, the steps each MVD branch runs under the policy before it bootstraps,
+      the first included (a2c; 1: Q(s, a+-) = r+- + gamma V(s'+-)).
+      The other toggles of variance reduction are the estimator (a baseline: "sf" against
+      "sf-nobaseline"; MVD's coupling: "mvd" against "mvd-uncoupled") and sigma's schedule.
     switch_estimator, switch_epoch: None, or the estimator used from epoch switch_epoch on
       (epochs before it use `estimator`; the weights and a learned sigma carry over): the
       paper's Section 7 "start with a cheap SF, then switch to MVD".
@@ -123,6 +143,12 @@ class Config:
     activation: str = field(default="tanh", metadata=STATIC)
     actor_optimizer: str = field(default="sgd", metadata=STATIC)
     critic_optimizer: str = field(default="sgd", metadata=STATIC)
+    algorithm: str = field(default="ac", metadata=STATIC)
+    num_envs: int = field(default=16, metadata=STATIC)
+    rollout_length: int = field(default=8, metadata=STATIC)
+    gae_lambda: float = 0.95
+    normalize_advantage: bool = True
+    branch_horizon: int = field(default=1, metadata=STATIC)
 
     def __post_init__(self):
         if isinstance(self.hidden, list):  # e.g. read back from a config.json
@@ -179,6 +205,24 @@ class Config:
                     mvd_branch_state="next" if _has_branches(estimator) else "current")
         base.update(overrides)
         return cls.paper(env, estimator, **base)
+
+    @classmethod
+    def a2c(cls, env: str = "pendulum", estimator: str = "mvd", **overrides) -> "Config":
+        """A batched advantage actor-critic (`jaxmvd.a2c`) as today's practice runs it: 16 envs
+        x 8 steps per update, GAE(0.95) targets, normalised advantages, tanh MLPs (64, 64) for
+        policy mean and critic, Adam (actor 3e-4, critic 1e-3), V(s') bootstrapped at the time
+        limit, sigma annealed 0.5 -> 0.1, 10 seeds x 1 repeat x 100 epochs. Untuned defaults:
+        `jaxmvd.omission` pilots each estimator's actor_lr per task. "pendulum" is gymnasium's
+        Pendulum-v1 here (the paper preset maps it to the paper's Pendulum-v0)."""
+        base = dict(env=env, estimator=estimator, algorithm="a2c", num_envs=16,
+                    rollout_length=8, gae_lambda=0.95, normalize_advantage=True,
+                    policy="mlp", critic="mlp", hidden=(64, 64), activation="tanh",
+                    actor_optimizer="adam", critic_optimizer="adam", actor_lr=3e-4,
+                    critic_lr=1e-3, bootstrap_on_truncation=True, critic_first=False,
+                    sigma_schedule="std", sigma_init=0.5, sigma_final=0.1, num_seeds=10,
+                    num_repeats=1, epochs=100)
+        base.update(overrides)
+        return cls(**base)
 
     def replace(self, **changes) -> "Config":
         return dataclasses.replace(self, **changes)
@@ -241,13 +285,44 @@ class Config:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be True or False")
         self._validate_switch()
         self._validate_general()
+        self._validate_algorithm()
 
     @property
     def general(self) -> bool:
         """Whether the config needs the general path (parametrisations other than rbf, or an
-        optimiser other than sgd); an env with several actions needs it too."""
-        return (self.policy, self.critic, self.actor_optimizer, self.critic_optimizer) != (
+        optimiser other than sgd, or algorithm a2c); an env with several actions needs it too."""
+        return self.algorithm != "ac" or (
+            self.policy, self.critic, self.actor_optimizer, self.critic_optimizer) != (
             "rbf", "rbf", "sgd", "sgd")
+
+    def _validate_algorithm(self) -> None:
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(f"algorithm={self.algorithm!r} is unknown; allowed: "
+                             f"{', '.join(ALGORITHMS)}")
+        for name in ("num_envs", "rollout_length", "branch_horizon"):
+            _check_int(name, getattr(self, name), 1)
+        _check_real("gae_lambda", self.gae_lambda, lo=0.0, hi=1.0, lo_open=False)
+        if not isinstance(self.normalize_advantage, (bool, jax.core.Tracer)):
+            raise ValueError(f"normalize_advantage={self.normalize_advantage!r} must be True or "
+                             "False")
+        if self.algorithm == "ac":
+            plain = Config()
+            for name in A2C_FIELDS:
+                value = getattr(self, name)
+                if not isinstance(value, jax.core.Tracer) and not math.isclose(
+                        float(value), float(getattr(plain, name)), rel_tol=1e-6):
+                    raise ValueError(f"{name}={value!r} applies to algorithm='a2c' only; with "
+                                     f"algorithm='ac' leave it at {getattr(plain, name)!r}")
+            return
+        if self.probe != "frozen":
+            raise ValueError(f"probe={self.probe!r} is algorithm 'ac''s (the authors' code); "
+                             "algorithm='a2c' probes at its envs' states: use 'frozen'")
+        if self.mvd_branch_state != "current":
+            raise ValueError(f"mvd_branch_state={self.mvd_branch_state!r} is algorithm 'ac''s; "
+                             "algorithm='a2c' branches from s_t: use 'current'")
+        if self.branch_horizon != 1 and not est.REGISTRY[self.estimator].has_branches:
+            raise ValueError(f"branch_horizon={self.branch_horizon} needs MVD's branches; "
+                             f"estimator={self.estimator!r} has none: use 1")
 
     def _validate_general(self) -> None:
         for name in ("policy", "critic"):
@@ -321,5 +396,5 @@ jax.tree_util.register_dataclass(
     meta_fields=[f.name for f in dataclasses.fields(Config) if f.metadata.get("static")],
 )
 
-__all__ = ["Config", "ESTIMATORS", "SIGMA_SCHEDULES", "BRANCH_STATES", "PROBES",
+__all__ = ["Config", "ALGORITHMS", "A2C_FIELDS", "ESTIMATORS", "SIGMA_SCHEDULES", "BRANCH_STATES", "PROBES",
            "MAX_WEIGHT_BYTES"]

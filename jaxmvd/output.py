@@ -52,7 +52,7 @@ ARRAYS = ("returns", "eval_returns", "grad_variance", "diverged_epoch", "actor_w
 # The gradient-truth fields (trainer.TRUTH_FIELDS) where the env has an exact gradient.
 OPTIONAL_ARRAYS = ("sigma", "sigma_grad_variance", "grad_snr", "unbiased_grad_variance",
                    "grad_cosine", "grad_rel_error", "probe_cosine", "probe_rel_error",
-                   "grad_snr_norm")
+                   "grad_snr_norm", "env_steps")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -162,6 +162,8 @@ def write_run(folder, results: Sequence, *, seed: int, command=None) -> None:
     write_json(folder / "summary.json", summaries[kinds[0]] if single else summaries)
 
     plots.plot_returns(results, folder / "returns.png")
+    if plots.has_env_steps(results):  # a2c: against the simulation budget as well
+        plots.plot_returns(results, folder / "returns_env_steps.png", env_steps=True)
     plots.plot_grad_variance(results, folder / "grad_variance.png")
     if any(plots.learns_sigma(r) for r in results):
         plots.plot_sigma_grad_variance(results, folder / "sigma_grad_variance.png")

@@ -156,24 +156,32 @@ def _band(ax, epochs, lo, hi, color, alpha=0.15, edge_alpha=0.75):
                     edgecolor=to_rgba(color, edge_alpha), linewidth=0.6)
 
 
-def plot_returns(results: Sequence, path, *, window=None, title=None) -> None:
+def plot_returns(results: Sequence, path, *, window=None, title=None,
+                 env_steps: bool = False) -> None:
     """Figures 1 and 3: the mean training return over runs per epoch and its 95% CI band.
 
     results: `Result`s of one environment (one per estimator), drawn in the same axes. Where a
     Result learns sigma, a second panel beside it shows sigma per epoch (`plot_sigma`).
     window: the centred average drawn over the per-epoch mean and band (default
     `smoothing_window(epochs)`: 5 epochs for 500; 1 = none), said in the legend.
+    env_steps: the x axis counts env steps, branch steps included (`Result.env_steps`, a2c),
+    so that estimators compare at the same simulation budget.
     """
     if any(learns_sigma(r) for r in results):
         fig, (ax, ax_sigma) = plt.subplots(1, 2, figsize=(2 * FIGSIZE[0], FIGSIZE[1]))
         draw_sigma(results, ax_sigma)
     else:
         fig, ax = plt.subplots(figsize=FIGSIZE)
-    draw_returns(results, ax, window=window, title=title)
+    draw_returns(results, ax, window=window, title=title, env_steps=env_steps)
     _save(fig, path)
 
 
-def draw_returns(results: Sequence, ax, *, window=None, title=None) -> None:
+def has_env_steps(results: Sequence) -> bool:
+    return all(getattr(r, "env_steps", None) is not None for r in results)
+
+
+def draw_returns(results: Sequence, ax, *, window=None, title=None,
+                 env_steps: bool = False) -> None:
     """The returns panel of `plot_returns`, into the axes `ax`: per epoch, the mean over the CI
     units (each seed's repeats averaged, diverged runs left out) and its 95% band, both under a
     short centred average (`window` epochs, default `smoothing_window`), which does not lag."""
@@ -185,7 +193,7 @@ def draw_returns(results: Sequence, ax, *, window=None, title=None) -> None:
         w = smoothing_window(len(mean)) if window is None else max(1, int(window))
         mean_s, lo, hi = (centred_mean(v, w) for v in (mean, mean - half, mean + half))
         means.append(mean_s), halves.append((hi - lo) / 2)
-        epochs = np.arange(1, len(mean) + 1)
+        epochs = res.env_steps[0, 0] if env_steps else np.arange(1, len(mean) + 1)
         _band(ax, epochs, lo, hi, color)
         ax.plot(epochs, mean_s, color=color, linewidth=1.8, linestyle=_style(res),
                 label=result_label(res))
@@ -193,7 +201,9 @@ def draw_returns(results: Sequence, ax, *, window=None, title=None) -> None:
     ax.set_ylim(_limits(means, halves))
     ax.set_title(title or f"{env_label(cfg.env)}: training return\n{runs_text(cfg)}",
                  fontsize="medium")
-    ax.set_xlabel("epoch (training episode)")
+    ax.set_xlabel("env steps of training (branch steps included)" if env_steps else
+                  "epoch (a2c: ceil(L / rollout_length) updates)" if cfg.algorithm == "a2c"
+                  else "epoch (training episode)")
     ax.set_ylabel("episode return")
     ax.grid(alpha=0.3)
     smooth = f", centred {w}-epoch average" if w and w > 1 else ""

@@ -112,7 +112,10 @@ class Result:
     training episode's summed actor ascent direction against the true (dJ/dK, dJ/db) at the
     epoch's starting parameters and sigma; probe_cosine and probe_rel_error of the mean of
     grad_variance_samples whole-episode directions with nothing updated, grad_snr_norm their
-    ||mean|| / sqrt(tr Cov).
+    ||mean|| / sqrt(tr Cov). With algorithm "a2c" only grad_cosine is given: the cosine of the
+    epoch's first update direction (`jaxmvd.a2c`).
+    env_steps: algorithm "a2c": the env steps of training up to the end of each epoch, branch
+    steps included (seed, repeat, epoch; float64, exact); None for "ac".
     diverged_epoch: (seed, repeat) -> first epoch with a NaN, an inf or a value beyond
     DIVERGENCE_BOUND (|x| > 1e12) in the weights (and log sigma) or the return, -1 if none. actor_weights, critic_weights: final theta and eta, (seed, repeat, F).
     timings: compile_seconds, run_seconds (wall), cpu_seconds (process CPU while running).
@@ -137,6 +140,7 @@ class Result:
     probe_cosine: Optional[np.ndarray] = None
     probe_rel_error: Optional[np.ndarray] = None
     grad_snr_norm: Optional[np.ndarray] = None
+    env_steps: Optional[np.ndarray] = None
 
     @property
     def diverged(self) -> bool:
@@ -175,6 +179,8 @@ class Result:
             if getattr(self, name) is not None:
                 out[f"{name}_median"] = float(np.nanmedian(np.where(
                     ok[..., None], getattr(self, name), np.nan))) if ok.any() else math.nan
+        if self.env_steps is not None:  # a2c: the training's env steps, branches included
+            out.update(algorithm=cfg.algorithm, env_steps=int(self.env_steps[0, 0, -1]))
         if self.sigma_grad_variance is not None:  # sigma learned
             last_sigma = self.sigma[:, :, -1]   # (seed, repeat), or (..., D): their mean
             last_sigma = last_sigma.mean(axis=-1) if last_sigma.ndim == 3 else last_sigma
@@ -290,7 +296,11 @@ def _general_spec(env, cfg: Config, max_weight_bytes: int = MAX_WEIGHT_BYTES):
 
 
 def make_runner(cfg: Config, env) -> "_Run":
-    """The per-run program for cfg on env: the fast path `_Run`, or `jaxmvd.general.GeneralRun`."""
+    """The per-run program for cfg on env: the fast path `_Run`, or `jaxmvd.general.GeneralRun`
+    (algorithm "ac"), or `jaxmvd.a2c.A2CRun` (algorithm "a2c")."""
+    if cfg.algorithm == "a2c":
+        from jaxmvd.a2c import A2CRun
+        return A2CRun(cfg, env, _env_spec(env, cfg))
     if uses_general_path(cfg, env):
         from jaxmvd.general import GeneralRun
         return GeneralRun(cfg, env, _env_spec(env, cfg))
@@ -746,6 +756,14 @@ def _env_key(env, spec):
     return (ident,) + bounds + (length,)
 
 
+def _host_value(x):
+    """A NumPy copy of x, except typed PRNG keys (an env State may hold one, e.g. the LQR's
+    noise key), which `_place_inputs` places as they are."""
+    if jax.dtypes.issubdtype(getattr(x, "dtype", None), jax.dtypes.prng_key):
+        return x
+    return np.asarray(x)
+
+
 def _place_inputs(mesh, *inputs):
     """Put the lanes' inputs on the devices: every (N, ...) array split along the runs axis.
     The values are host values every process computed identically; with several processes
@@ -814,7 +832,7 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
     sigma_init = lane_values.get("sigma_init", np.full(n_pad, cfg.sigma_init, np.float32))
     log_sigma = np.log(np.asarray(sigma_init, np.float64)).astype(np.float32)
     # host values, computed alike on every process
-    carry = jax.tree.map(np.asarray, runner.initial_carry(cfg, log_sigma, keys))
+    carry = jax.tree.map(_host_value, runner.initial_carry(cfg, log_sigma, keys))
     lane_values, keys, carry = _place_inputs(mesh, lane_values, keys, carry)
 
     runs, everywhere = NamedSharding(mesh, P("runs")), NamedSharding(mesh, P())
@@ -870,6 +888,10 @@ def _make_result(cfg: Config, outs: dict, theta, eta, timings: dict, runner: "_R
     bad = ~outs.pop("finite")
     base = getattr(env, "unwrapped", env)
     low, high = (None if x is None else x.tolist() for x in (runner.low, runner.high))
+    per_epoch = getattr(runner, "env_steps_per_epoch", None)
+    if per_epoch is not None:  # the same for every run: E T (1 + K H) per update
+        steps = np.arange(1, cfg.epochs + 1, dtype=np.float64) * per_epoch(cfg)
+        outs["env_steps"] = np.broadcast_to(steps, (s * r, cfg.epochs)).copy()
     return Result(
         config=cfg,
         **{name: x.reshape((s, r) + x.shape[1:]) for name, x in outs.items()},

@@ -1,0 +1,335 @@
+"""Batched advantage actor-critic (A2C) with the actor's gradient estimator as a slot.
+
+`Config(algorithm="a2c")`; the paper's one-sample online actor-critic stays `algorithm="ac"`
+(`jaxmvd.trainer`, `jaxmvd.general`). Per run, `num_envs` (E) envs run side by side, each reset
+on its own when it terminates or reaches the episode length L; every update:
+
+    rollout: for t < T (rollout_length): a_t = mu(s_t) + sigma eps_t, one vmapped env.step of
+      a_t and of the estimator's branch actions from the same s_t (for MVD, 2D of them: action
+      coordinate i replaced by mu_i + sigma_i W_i and by mu_i - sigma_i W'_i); a branch then runs
+      branch_horizon - 1 more steps under pi before it bootstraps
+    delta_t = r_t + gamma k_t V(s'_t) - V(s_t)       k_t = 0 at a termination (and at the time
+                                                      limit unless bootstrap_on_truncation)
+    A_t = delta_t + gamma lambda (1 - end_t) A_{t+1}  GAE(lambda), A_T = 0; end_t: the episode
+                                                      ended at t (terminated or truncated)
+    G_t = A_t + V(s_t)                                the critic's target: lambda = 0 the one-step
+                                                      TD target, lambda = 1 the return (to the
+                                                      rollout's end, then bootstrapped)
+    critic: eta <- optimiser step down mean_t,e 1/2 (G_t - V(s_t))^2
+    actor: theta <- optimiser step up the batch mean of the estimator's signal pulled back
+      through mu(s; theta) (`jax.vjp`), per sample:
+        sf:            w_t (a_t - mu_t) / sigma^2,  w_t = A_t (the baseline V(s_t) subtracted)
+        sf-nobaseline: the same with w_t = G_t
+        mvd:           c_i (Q(s_t, a^{i+}) - Q(s_t, a^{i-})),  c_i = 1 / (sqrt(2 pi) sigma_i),
+                       Q(s, a+-) = sum_{h<H} gamma^h r_h + gamma^H k V(s_H) along the branch
+        mvd-uncoupled: W' drawn independently of W
+        pathwise:      dQ/da at a_t, Q(s, a) = r(s, a) + gamma k V(s'(a)) through the env
+    normalize_advantage: SF's w -> (w - mean w) / std w over the batch; MVD's differences
+      Q+ - Q- -> (Q+ - Q-) / std over the batch, per coordinate (no centring: the mean of the
+      differences is the gradient itself)
+    sigma_schedule "learn": log sigma steps up sigma times the batch mean of the estimator's
+      d/dsigma signal, from the same samples (MVD: 2D more branches, M and N).
+
+An epoch is ceil(L / T) rollouts and updates, so that every env ends at least one episode in each
+epoch; `returns` is the mean return of the training episodes that ended in the epoch (each env's
+episodes continue across updates and epochs), `eval_returns` one episode of the mean action after
+the epoch. `Result.env_steps` counts every env step of training, the branches' included:
+E T (1 + K H) per update, K the branch actions per step (2D for MVD, 4D with a learned sigma; 1
+for pathwise's differentiated step), so that SF and MVD compare at equal simulation budgets
+(`epochs_for_budget`). The variance probe is the general path's (`GeneralRun.probe`: one-step
+Q-hat, nothing updated) at each env's state at the epoch's start, averaged over the E states.
+On an env with an exact gradient (the LQRs, linear policy, episode length = horizon)
+`grad_cosine` is the cosine of the epoch's first update direction (the actor's batch-mean ascent
+direction before the optimiser, at the epoch's starting theta and sigma) with the true gradient.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxmvd import diagnostics
+from jaxmvd import estimators as est
+from jaxmvd.general import INIT_STREAM, GeneralRun, ascend, transform
+from jaxmvd.trainer import _learns_sigma, _sigma, within_bound
+
+# The envs' first states come from fold_in(run key, RESET_STREAM), a stream no epoch uses.
+RESET_STREAM = 2**32 - 2
+# The std of a batch below this is taken as this (normalisation of a constant batch).
+NORM_EPS = 1e-8
+
+
+def updates_per_epoch(cfg, length: int) -> int:
+    """ceil(L / rollout_length): every env ends at least one episode per epoch."""
+    return -(-int(length) // cfg.rollout_length)
+
+
+def branch_actions_per_step(cfg, action_dim: int) -> int:
+    """K: the env steps an estimator adds to each executed step's first one (branches, or
+    pathwise's differentiated step)."""
+    e = est.get(cfg.estimator)
+    k = 2 * action_dim if e.has_branches else 0
+    if e.has_branches and _learns_sigma(cfg):
+        k += 2 * action_dim
+    return k + (1 if e.pathwise else 0)
+
+
+def env_steps_per_update(cfg, action_dim: int) -> int:
+    """E T (1 + K H): the env steps of one rollout, branch steps included."""
+    k = branch_actions_per_step(cfg, action_dim)
+    return cfg.num_envs * cfg.rollout_length * (1 + k * cfg.branch_horizon)
+
+
+def env_steps_per_epoch(cfg, action_dim: int, length: int) -> int:
+    return updates_per_epoch(cfg, length) * env_steps_per_update(cfg, action_dim)
+
+
+def epochs_for_budget(cfg, env, env_steps: int) -> int:
+    """The most epochs whose training fits in `env_steps` env steps (branches included), at least
+    1: the matched-budget epochs of cfg's estimator on env."""
+    from jaxmvd.trainer import _episode_length
+    per_epoch = env_steps_per_epoch(cfg, int(env.action_size), _episode_length(env, cfg))
+    return max(1, int(env_steps) // per_epoch)
+
+
+def _normalised(x, on, axis=0, centre=True):
+    """(x - mean) / std over `axis` where `on` (a leaf bool), else x; centre=False: x / std."""
+    mean = jnp.mean(x, axis=axis, keepdims=True) if centre else 0.0
+    std = jnp.maximum(jnp.std(x, axis=axis, keepdims=True), NORM_EPS)
+    return jnp.where(on, (x - mean) / std, x)
+
+
+def gae(delta, ends, gamma, lam):
+    """A_t = delta_t + gamma lambda (1 - end_t) A_{t+1}, A_T = 0, over the leading (time) axis."""
+    def back(a_next, x):
+        d, end = x
+        a = d + gamma * lam * (1.0 - end) * a_next
+        return a, a
+    _, adv = jax.lax.scan(back, jnp.zeros_like(delta[0]), (delta, ends), reverse=True)
+    return adv
+
+
+class A2CRun(GeneralRun):
+    """The per-run computation of A2C; `_Run`'s interface to the executor (`jaxmvd.trainer`)."""
+
+    def __init__(self, cfg, env, spec):
+        super().__init__(cfg, env, spec)
+        self.updates = updates_per_epoch(cfg, self.length)
+
+    def env_steps_per_epoch(self, cfg) -> int:
+        return env_steps_per_epoch(cfg, self.action_dim, self.length)
+
+    # --- set-up -------------------------------------------------------------------------------
+    def initial_carry(self, cfg, log_sigma, run_keys):
+        """The general path's parameters and optimiser states, then the E envs' States, their
+        step counts within the episode and their running returns."""
+        carry = super().initial_carry(cfg, log_sigma, run_keys)[:6]
+        e = cfg.num_envs
+
+        def envs(k):
+            return jax.vmap(self.env.reset)(jax.random.split(
+                jax.random.fold_in(k, RESET_STREAM), e))
+        states = jax.vmap(envs)(run_keys)
+        n = len(run_keys)
+        return carry + (states, jnp.zeros((n, e), jnp.int32), jnp.zeros((n, e), jnp.float32))
+
+    # --- the rollout --------------------------------------------------------------------------
+    def branch_rollout(self, cfg, actor, theta, sigma, first, t_env, key):
+        """From the branches' first steps `first` (a State of (K,) leaves), H - 1 more steps under
+        pi; returns (sum_h gamma^h r_h, gamma^H k, the last observations), each per branch."""
+        keep = self.continuation(cfg, first.done, t_env)
+        ret, disc, state = first.reward, cfg.gamma * keep, first
+        alive = 1.0 - first.done
+        for h in range(1, cfg.branch_horizon):  # static and short (1 by default: no loop)
+            k = jax.random.fold_in(key, h)
+            mu = jax.vmap(actor.apply, in_axes=(None, 0))(theta, state.obs)
+            a = est.gaussian_action(mu, sigma, est.normal_noise(k, mu.shape))
+            state = jax.vmap(self.env.step)(state, a)
+            ret = ret + alive * disc * state.reward
+            keep = self.continuation(cfg, state.done, t_env + h)
+            alive = alive * (1.0 - state.done)
+            disc = disc * cfg.gamma * keep
+        return ret, disc, state.obs
+
+    def env_step(self, cfg, nets, theta, eta, sigma, state, t_env, key):
+        """One env's step: a_t ~ pi(s_t) and the estimator's branch actions, all from s_t."""
+        actor, critic = nets
+        e = est.get(cfg.estimator)
+        shape = (self.action_dim,)
+        k_act, k_mvd, k_std, k_branch = jax.random.split(key, 4)
+        mu = actor.apply(theta, state.obs)
+        eps = est.normal_noise(k_act, shape)
+        a = est.gaussian_action(mu, sigma, eps)
+        noise = e.mean.noise(k_mvd, shape) if e.mean.noise else None
+        std_noise = e.std.noise(k_std, shape) if (_learns_sigma(cfg) and e.std.noise) else None
+        mean_b, std_b = e.branch_actions(mu, sigma, a, noise, std_noise)
+        branches = [b for b in (mean_b, std_b) if b is not None]
+        actions = jnp.concatenate([a[None], *branches])
+        nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions)
+        out = dict(obs=state.obs, a=a, reward=nxt.reward[0], done=nxt.done[0],
+                   next_obs=nxt.obs[0], trunc=(t_env >= self.length - 1).astype(jnp.float32))
+        if noise is not None:
+            out["noise"] = noise
+        if std_noise is not None:
+            out["std_noise"] = std_noise
+        if branches:
+            first = jax.tree.map(lambda x: x[1:], nxt)
+            out["branch_ret"], out["branch_disc"], out["branch_obs"] = self.branch_rollout(
+                cfg, actor, theta, sigma, first, t_env, k_branch)
+        if e.pathwise:
+            value = self.value_fn(critic, eta)
+            out["dq_da"] = jax.grad(self.q_fn(cfg, value, state, t_env))(a)
+        return jax.tree.map(lambda x: x[0], nxt), out
+
+    def rollout(self, cfg, nets, theta, eta, sigma, carry, key):
+        """T steps of the E envs; an env that ends its episode is reset at once."""
+        def one(c, t):
+            states, t_env, ep_ret, ended_sum, ended_count = c
+            k = jax.random.fold_in(key, t)
+            keys = jax.random.split(k, cfg.num_envs)
+            nxt, out = jax.vmap(lambda s, te, kk: self.env_step(cfg, nets, theta, eta, sigma,
+                                                                 s, te, kk))(states, t_env, keys)
+            end = jnp.maximum(out["done"], out["trunc"])
+            ep_ret = ep_ret + out["reward"]
+            ended_sum = ended_sum + jnp.sum(end * ep_ret)
+            ended_count = ended_count + jnp.sum(end)
+            fresh = jax.vmap(self.env.reset)(jax.random.split(jax.random.fold_in(k, 1),
+                                                              cfg.num_envs))
+            states = jax.tree.map(lambda f, n: jnp.where(
+                jnp.reshape(end, end.shape + (1,) * (f.ndim - 1)) > 0, f, n), fresh, nxt)
+            t_env = jnp.where(end > 0, 0, t_env + 1)
+            ep_ret = jnp.where(end > 0, 0.0, ep_ret)
+            return (states, t_env, ep_ret, ended_sum, ended_count), out
+        return jax.lax.scan(one, carry, jnp.arange(cfg.rollout_length))
+
+    # --- the update ---------------------------------------------------------------------------
+    def update(self, cfg, nets, txs, params, sigma, batch):
+        """One update of critic, actor (and a learned log sigma) from the rollout's batch
+        (leaves (T, E, ...)); returns the new params and the actor's ascent direction."""
+        actor, critic = nets
+        a_tx, c_tx = txs
+        theta, eta, a_st, c_st, log_sigma, s_st = params
+        e, learn = est.get(cfg.estimator), _learns_sigma(cfg)
+        t_len, n_env = batch["reward"].shape
+        n = t_len * n_env
+        flat = lambda x: jnp.reshape(x, (n,) + x.shape[2:])  # noqa: E731
+        obs = flat(batch["obs"])
+        values = lambda p, o: jax.vmap(critic.apply, in_axes=(None, 0))(p, o)[:, 0]  # noqa: E731
+
+        # TD errors and GAE(lambda) with the critic before the update.
+        v, v_vjp = jax.vjp(lambda p: values(p, obs), eta)                  # V(s_t), (N,)
+        v_next = values(eta, flat(batch["next_obs"]))
+        keep = (1.0 - batch["done"]) * jnp.where(cfg.bootstrap_on_truncation, 1.0,
+                                                 1.0 - batch["trunc"])
+        delta = batch["reward"] + cfg.gamma * keep * v_next.reshape(t_len, n_env) \
+            - v.reshape(t_len, n_env)
+        ends = jnp.maximum(batch["done"], batch["trunc"])
+        adv = flat(gae(delta, ends, cfg.gamma, cfg.gae_lambda))          # A_t
+        target = jax.lax.stop_gradient(adv + v)                           # G_t
+        # Critic: descend mean 1/2 (G - V)^2, i.e. ascend mean (G - V) grad V.
+        new_eta, c_st = ascend(c_tx, cfg.critic_lr, eta, c_st, v_vjp((target - v) / n)[0])
+
+        # The branches' values Q(s, a+-), with the updated critic under critic_first.
+        value_eta = new_eta if cfg.critic_first else eta
+        q_branch = None
+        if "branch_obs" in batch:
+            b_obs = flat(batch["branch_obs"])                                 # (N, K, obs)
+            v_b = jax.vmap(lambda o: values(value_eta, o))(b_obs)             # (N, K)
+            q_branch = flat(batch["branch_ret"]) + flat(batch["branch_disc"]) * v_b
+        n_mean = 2 * self.action_dim if e.has_branches else 0
+
+        # Actor: the estimator's per-sample signal, its batch mean pulled back through mu.
+        mu, mu_vjp = jax.vjp(lambda p: jax.vmap(actor.apply, in_axes=(None, 0))(p, obs), theta)
+        a = flat(batch["a"])
+        weight = _normalised(target - (v if e.uses_baseline else 0.0),
+                             cfg.normalize_advantage)                          # A_t, or G_t
+        dq_da = flat(batch["dq_da"]) if e.pathwise else None
+
+        def signals(part, q_pairs, noise):
+            if q_pairs is not None:  # MVD: each coordinate's Q+ - Q- scaled by its batch std
+                pairs = q_pairs.reshape(n, 2, self.action_dim)
+                scale = jnp.std(pairs[:, 0] - pairs[:, 1], axis=0, keepdims=True)
+                scale = jnp.where(cfg.normalize_advantage, jnp.maximum(scale, NORM_EPS), 1.0)
+                q_pairs = (pairs / scale[:, None]).reshape(n, -1)
+            return jax.vmap(lambda w, qb, dq, m, aa, z: part.signal(
+                est.Values(w, qb, dq, 0.0), m, sigma, aa, z))(
+                    weight, q_pairs, dq_da, mu, a, noise)
+
+        noise = flat(batch["noise"]) if "noise" in batch else None
+        signal = signals(e.mean, None if q_branch is None else q_branch[:, :n_mean], noise)
+        signal = signal * self.actor_scale(cfg, sigma)
+        direction = mu_vjp(signal / n)[0]                 # the batch-mean ascent direction
+        new_theta, a_st = ascend(a_tx, cfg.actor_lr, theta, a_st, direction)
+        if learn:  # log sigma along sigma * d/dsigma, floored at log sigma_final
+            std_noise = flat(batch["std_noise"]) if "std_noise" in batch else None
+            signal_sigma = signals(e.std, None if q_branch is None else q_branch[:, n_mean:],
+                                   std_noise)
+            log_sigma, s_st = ascend(a_tx, cfg.sigma_lr, log_sigma, s_st,
+                                     sigma * jnp.mean(signal_sigma, axis=0))
+            log_sigma = jnp.maximum(log_sigma, jnp.log(cfg.sigma_final))
+        return (new_theta, new_eta, a_st, c_st, log_sigma, s_st), direction
+
+    # --- an epoch -----------------------------------------------------------------------------
+    def epoch(self, cfg, run_key, carry, i):
+        """for i in epochs: probe at the envs' states; ceil(L / T) rollouts and updates;
+        evaluate the policy."""
+        params, envs_carry = carry[:6], carry[6:]
+        nets = self.nets(cfg)
+        txs = (transform(cfg.actor_optimizer, cfg.max_grad_norm),
+               transform(cfg.critic_optimizer, cfg.max_grad_norm))
+        learn = _learns_sigma(cfg)
+        log_sigma = params[4]
+        sigma_of = lambda ls: jnp.exp(ls) if learn else jnp.broadcast_to(  # noqa: E731
+            jnp.asarray(_sigma(cfg, i), jnp.float32), ls.shape)
+        sigma = sigma_of(log_sigma)
+        k_probe, k_updates, k_eval = jax.random.split(jax.random.fold_in(run_key, i), 3)
+        theta, eta = params[0], params[1]
+        states = envs_carry[0]
+        probe = jax.vmap(lambda s, k: self.probe(cfg, nets, theta, eta, s, sigma, k))(
+            states, jax.random.split(k_probe, cfg.num_envs))
+        var, sigma_var, extra = jax.tree.map(lambda x: jnp.mean(x, axis=0), probe)
+
+        def one_update(c, u):
+            params, envs_carry, first_direction = c
+            sigma = sigma_of(params[4])
+            (states, t_env, ep_ret, ended_sum, ended_count), batch = self.rollout(
+                cfg, nets, params[0], params[1], sigma, envs_carry + (zero, zero),
+                jax.random.fold_in(k_updates, u))
+            params, direction = self.update(cfg, nets, txs, params, sigma, batch)
+            if first_direction is not None:
+                first_direction = jax.tree.map(lambda f, d: jnp.where(u == 0, d, f),
+                                               first_direction, direction)
+            return (params, (states, t_env, ep_ret), first_direction), (ended_sum, ended_count)
+
+        zero = jnp.zeros((), jnp.float32)
+        first = jax.tree.map(jnp.zeros_like, theta) if self.truth else None
+        (params, envs_carry, first), (ended_sum, ended_count) = jax.lax.scan(
+            one_update, (params, tuple(envs_carry), first), jnp.arange(self.updates))
+        ret = jnp.sum(ended_sum) / jnp.maximum(jnp.sum(ended_count), 1.0)
+        theta, eta, log_sigma = params[0], params[1], params[4]
+        eval_ret = self.evaluate_general(cfg, nets[0], theta, k_eval)
+        out = dict(returns=ret, eval_returns=eval_ret, grad_variance=jnp.sum(var),
+                   grad_variance_per_action=var, finite=within_bound(ret, theta, eta),
+                   sigma=self.shape_action(sigma), **extra)
+        if self.truth:
+            base = getattr(self.env, "unwrapped", self.env)
+            dK, db, _ = base.exact_gradient(carry[0]["w"].T, carry[0]["b"], sigma, cfg.gamma)
+            out["grad_cosine"] = diagnostics.cosine_similarity(first, dict(w=dK.T, b=db))
+        if learn:
+            out.update(finite=out["finite"] & within_bound(log_sigma),
+                       sigma_grad_variance=jnp.sum(sigma_var))
+        return tuple(params) + tuple(envs_carry), out
+
+
+def steps_text(cfg, env) -> str:
+    """'E envs x T steps, K branch steps each (H deep): N env steps per epoch', for logs."""
+    from jaxmvd.trainer import _episode_length
+    d = int(env.action_size)
+    length = _episode_length(env, cfg)
+    return (f"{cfg.num_envs} envs x {cfg.rollout_length} steps x {updates_per_epoch(cfg, length)}"
+            f" updates per epoch, {branch_actions_per_step(cfg, d)} branch steps per step"
+            f" ({cfg.branch_horizon} deep): {env_steps_per_epoch(cfg, d, length)} env steps "
+            f"per epoch")
+
+
+__all__ = ["A2CRun", "gae", "updates_per_epoch", "branch_actions_per_step",
+           "env_steps_per_update", "env_steps_per_epoch", "epochs_for_budget"]
