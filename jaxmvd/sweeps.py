@@ -35,7 +35,7 @@ import numpy as np
 
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
 from jaxmvd.trainer import (Result, _check_call, _execute, _make_result, _warn_if_one_core,
-                            check, make_runner, run_keys)
+                            check, make_runner, run_keys, weight_bytes)
 
 # The Config fields a sweep vmaps (pytree leaves) and those that change the program.
 LEAF_FIELDS = tuple(f.name for f in dataclasses.fields(Config) if not f.metadata.get("static"))
@@ -204,13 +204,6 @@ def _check_axes(cfg: Config, axes: dict) -> dict:
     return out
 
 
-def _weight_bytes(cfg: Config, env) -> int:
-    """The float32 weights (actor and critic) of cfg's runs, as the trainer's check counts them."""
-    base = getattr(env, "unwrapped", env)
-    features = cfg.rbf_per_dim ** len(np.asarray(base.observation_low))
-    return 2 * 4 * features * cfg.num_runs
-
-
 def _fmt_point(values: dict) -> str:
     return ", ".join(f"{k}={v!r}" for k, v in values.items())
 
@@ -307,7 +300,7 @@ def _plan(cfg: Config, axes: dict, brax_env, max_weight_bytes, point_config=None
                 raise ValueError(f"{err} {point}") from None
         if brax_env is None:
             envs_made[base.env] = env
-        per_point = _weight_bytes(base, env)
+        per_point = weight_bytes(base, env)
         size = min(len(leaf_points), max(1, max_weight_bytes // per_point))
         batches = [leaf_points[i:i + size] for i in range(0, len(leaf_points), size)]
         plans.append((fixed, base, env, batches, size))

@@ -248,7 +248,7 @@ def _env_spec(env, cfg: Config, max_weight_bytes: int = MAX_WEIGHT_BYTES):
         raise ValueError(f"observation bounds low={low.tolist()} high={high.tolist()} must be "
                          "finite vectors with high > low")
     length = _episode_length(env, cfg)
-    if 2 * 4 * cfg.rbf_per_dim ** len(low) * cfg.num_runs > max_weight_bytes:
+    if weight_bytes(cfg, env) > max_weight_bytes:
         raise WeightMemoryError(cfg, len(low), max_weight_bytes)
     return low, high, int(length)
 
@@ -257,7 +257,6 @@ def _general_spec(env, cfg: Config, max_weight_bytes: int = MAX_WEIGHT_BYTES):
     """The general path's checks: bounds only where an rbf parametrisation needs them, the
     parameters (and optimiser states) of the chosen parametrisations within max_weight_bytes."""
     from jaxmvd import parametrisations
-    from jaxmvd.general import STATE_PER_PARAM
     base = getattr(env, "unwrapped", env)
     action_dim = int(env.action_size)
     if action_dim < 1:
@@ -282,10 +281,7 @@ def _general_spec(env, cfg: Config, max_weight_bytes: int = MAX_WEIGHT_BYTES):
     for what, name, out in (("policy", cfg.policy, action_dim), ("critic", cfg.critic, 1)):
         parametrisations.check(name, what, cfg, int(obs_dim), low, high)
     length = _episode_length(env, cfg)
-    floats = sum(parametrisations.num_params(name, cfg, int(obs_dim), out)
-                 * (1 + STATE_PER_PARAM[opt])
-                 for name, out, opt in ((cfg.policy, action_dim, cfg.actor_optimizer),
-                                        (cfg.critic, 1, cfg.critic_optimizer)))
+    floats = _general_floats(cfg, env)
     weight_bytes = 4 * floats * cfg.num_runs
     if weight_bytes > max_weight_bytes:
         raise ValueError(f"policy={cfg.policy!r}, critic={cfg.critic!r} hold {floats} floats per "
@@ -293,6 +289,25 @@ def _general_spec(env, cfg: Config, max_weight_bytes: int = MAX_WEIGHT_BYTES):
                          f"{cfg.num_runs} runs); at most max_weight_bytes="
                          f"{max_weight_bytes / 2**30:.3g} GiB")
     return low, high, int(length)
+
+
+def _general_floats(cfg: Config, env) -> int:
+    """The floats of one run's parameters and optimiser states on the general path."""
+    from jaxmvd import parametrisations
+    from jaxmvd.general import STATE_PER_PARAM
+    obs_dim, action_dim = int(env.observation_size), int(env.action_size)
+    return sum(parametrisations.num_params(name, cfg, obs_dim, out) * (1 + STATE_PER_PARAM[opt])
+               for name, out, opt in ((cfg.policy, action_dim, cfg.actor_optimizer),
+                                      (cfg.critic, 1, cfg.critic_optimizer)))
+
+
+def weight_bytes(cfg: Config, env) -> int:
+    """The float32 weights (actor and critic, with the general path's optimiser states) of cfg's
+    runs, as `check` counts them against max_weight_bytes."""
+    if uses_general_path(cfg, env):
+        return 4 * _general_floats(cfg, env) * cfg.num_runs
+    base = getattr(env, "unwrapped", env)
+    return 2 * 4 * cfg.rbf_per_dim ** len(np.asarray(base.observation_low)) * cfg.num_runs
 
 
 def make_runner(cfg: Config, env) -> "_Run":

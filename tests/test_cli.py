@@ -196,7 +196,7 @@ def test_help_shows_every_config_flag_with_its_default(capsys):
     for text in ("--seeds", "--repeats", "--episode-length", "--preset", "--out", "--seed",
                  "(default: 0.0001)", "(default: 500)", "--preset none: true",
                  "--mvd-branch-state {current,next}", "--probe {frozen,mixed}",
-                 "(default: current)", "(default: frozen)", "{paper,authors,none}"):
+                 "(default: current)", "(default: frozen)", "{paper,authors,a2c,none}"):
         assert text in out, text
 
 
