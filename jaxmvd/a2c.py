@@ -49,7 +49,7 @@ import jax.numpy as jnp
 
 from jaxmvd import diagnostics
 from jaxmvd import estimators as est
-from jaxmvd.general import INIT_STREAM, GeneralRun, ascend, transform
+from jaxmvd.general import GeneralRun, ascend, transform
 from jaxmvd.trainer import _learns_sigma, _sigma, within_bound
 
 # The envs' first states come from fold_in(run key, RESET_STREAM), a stream no epoch uses.

@@ -362,13 +362,23 @@ def preset_config(preset: str, **fields) -> Config:
     return Config.paper(**fields) if preset == "paper" else Config(**fields)
 
 
+def resolve_preset(args) -> str:
+    """args.preset, where it was not given: "a2c" with --algorithm a2c (its usual settings come
+    with it), else "paper". Sets it on args and returns it."""
+    if args.preset is None:
+        algorithm = getattr(args, "algorithm", None)
+        algorithms = algorithm if isinstance(algorithm, tuple) else (algorithm,)
+        args.preset = "a2c" if "a2c" in algorithms else "paper"
+    return args.preset
+
+
 def make_config(args, env=None, estimator=None) -> Config:
     """The Config of one cell: the preset, overridden by the flags that were given."""
     given = {f.name: getattr(args, f.name) for f in dataclasses.fields(Config)
              if getattr(args, f.name, None) is not None}
     given["env"] = env or given.get("env") or Config().env
     given["estimator"] = estimator or Config().estimator
-    return preset_config(args.preset, **given)
+    return preset_config(resolve_preset(args), **given)
 
 
 def check_args(args) -> None:
@@ -660,6 +670,7 @@ def sweep_plan(args):
     values) is the preset's Config of that combination (`preset_config`, as `jaxmvd.run` makes it: with
     --preset authors, MVD branches from s_{t+1} and SF from s_t), the flags with one value
     overriding it; the sweep then replaces its leaf axes."""
+    resolve_preset(args)
     lists = {f.name: getattr(args, f.name) for f in dataclasses.fields(Config)
              if getattr(args, f.name, None) is not None}
     single = {k: v[0] for k, v in lists.items() if len(v) == 1 and k not in ("env", "estimator")}
@@ -909,10 +920,8 @@ def start_command(build, argv):
     `jaxmvd.backend.use_all_cores`.) Returns (args, prog)."""
     parser = build()
     args = parser.parse_args(argv)
-    if getattr(args, "preset", "") is None:  # --algorithm a2c alone brings a2c's settings
-        algorithm = getattr(args, "algorithm", None)
-        algorithms = algorithm if isinstance(algorithm, tuple) else (algorithm,)
-        args.preset = "a2c" if "a2c" in algorithms else "paper"
+    if hasattr(args, "preset"):
+        resolve_preset(args)
     quiet_nan_statistics()
     use_compile_cache(args)
     return args, parser.prog

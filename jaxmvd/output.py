@@ -136,6 +136,21 @@ def atomic_folder(path) -> Iterator[Path]:
         raise
 
 
+def replace_folder(tmp, out) -> None:
+    """Swap the complete folder tmp in at out, removing what was there (a `--replace`)."""
+    import shutil
+    import tempfile
+    tmp, out = Path(tmp), Path(out)
+    old = None
+    if out.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+        old.rmdir()
+        out.rename(old)
+    tmp.rename(out)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
 def write_run(folder, results: Sequence, *, seed: int, command=None) -> None:
     """Write config.json, results.npz, summary.json and the two figures into `folder`."""
     folder = Path(folder)
@@ -253,5 +268,5 @@ def load_results(folder) -> dict:
                     if prefix(k) + name in data.files} for k in kinds}
 
 
-__all__ = ["atomic_folder", "write_run", "write_sweep", "load_sweep", "load_results", "write_json", "jsonable",
+__all__ = ["atomic_folder", "replace_folder", "write_run", "write_sweep", "load_sweep", "load_results", "write_json", "jsonable",
            "machine_info", "versions", "device_info", "cpu_model"]

@@ -38,6 +38,24 @@ def per_unit(values: np.ndarray, ok: np.ndarray) -> np.ndarray:
         return np.nanmean(v, axis=1)
 
 
+def final_units(result, last: int = 100) -> np.ndarray:
+    """The CI units of `Result.summary()`: per seed, the mean over healthy repeats of the last
+    `last` epochs' returns (the finite ones)."""
+    window = result.returns[..., -min(last, result.returns.shape[-1]):].mean(axis=-1)
+    units = per_unit(window[..., None], result.diverged_epoch < 0)[..., 0]
+    return units[np.isfinite(units)]
+
+
+def welch(a: np.ndarray, b: np.ndarray) -> dict:
+    """mean(a) - mean(b) and Welch's two-sided t-test p-value (NaN with fewer than 2 each)."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    diff = float(a.mean() - b.mean()) if a.size and b.size else float("nan")
+    p = float("nan")
+    if min(a.size, b.size) >= 2:
+        p = float(_scipy_stats.ttest_ind(a, b, equal_var=False).pvalue)
+    return dict(diff=diff, p=p)
+
+
 class _quiet:
     def __enter__(self):
         import warnings

@@ -24,7 +24,6 @@ from __future__ import annotations
 import math
 import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -87,22 +86,15 @@ def _parse_lrs(text):
 # Numbers
 # ----------------------------------------------------------------------------------------------
 def final_units(result) -> np.ndarray:
-    """The CI units of Result.summary(): per seed, the mean over healthy repeats of the last
-    LAST epochs' returns."""
-    from jaxmvd.stats import per_unit
-    window = result.returns[..., -min(LAST, result.returns.shape[-1]):].mean(axis=-1)
-    units = per_unit(window[..., None], result.diverged_epoch < 0)[..., 0]
-    return units[np.isfinite(units)]
+    """The CI units of Result.summary() over the last LAST epochs (`jaxmvd.stats.final_units`)."""
+    from jaxmvd.stats import final_units as units
+    return units(result, LAST)
 
 
 def compare(a, b) -> dict:
     """a minus b in final reward, with Welch's two-sided t-test over the seed units."""
-    from scipy import stats
-    ua, ub = final_units(a), final_units(b)
-    diff = float(ua.mean() - ub.mean()) if ua.size and ub.size else math.nan
-    p = float(stats.ttest_ind(ua, ub, equal_var=False).pvalue) if min(ua.size, ub.size) >= 2 \
-        else math.nan
-    return dict(diff=diff, p=p)
+    from jaxmvd.stats import welch
+    return welch(final_units(a), final_units(b))
 
 
 def _verdict(c: dict, better="higher", what="") -> str:
@@ -380,18 +372,6 @@ def study_md(*, fixed, learned, switch_cells, pilot, chosen, total_wall, command
 # ----------------------------------------------------------------------------------------------
 # main
 # ----------------------------------------------------------------------------------------------
-def _replace_folder(tmp: Path, out: Path) -> None:
-    """Swap the complete folder tmp in at out, removing what was there."""
-    old = None
-    if out.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
-        old.rmdir()
-        out.rename(old)
-    tmp.rename(out)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-
-
 def main(argv=None) -> int:
     args, prog = start_command(build_parser, argv)
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -473,7 +453,7 @@ def main(argv=None) -> int:
                 switch_cells[env] = ([fixed[env][SWITCH[0]]] + switch_cells[env]
                                      + [fixed[env][SWITCH[1]]])
 
-            from jaxmvd.output import atomic_folder, write_json
+            from jaxmvd.output import atomic_folder, replace_folder, write_json
             tmp_out = out.with_name(out.name + ".new") if args.replace else out
             if args.replace and tmp_out.exists():
                 shutil.rmtree(tmp_out)
@@ -506,7 +486,7 @@ def main(argv=None) -> int:
                     chosen=chosen, total_wall=time.perf_counter() - start, command=command,
                     epochs_info=info))
             if args.replace:
-                _replace_folder(tmp_out, out)
+                replace_folder(tmp_out, out)
     except KeyboardInterrupt as err:
         return interrupted_exit(prog, err)
 

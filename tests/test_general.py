@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -159,3 +160,19 @@ def test_mlp_init_and_apply():
     # params vmap over runs
     ps = jax.vmap(net.init)(jax.random.split(jax.random.key(1), 4))
     assert jax.vmap(net.apply, in_axes=(0, None))(ps, jnp.ones(3)).shape == (4, 2)
+
+
+def test_rbf_parametrisation_is_the_dense_rbf_grid():
+    """The general path's rbf builds phi from the per-dimension factors; it must equal the
+    direct formula `RBF.dense` (the Appendix's definition) to float32 rounding."""
+    from jaxmvd.features import RBF
+    from jaxmvd.parametrisations.rbf import make_rbf
+    for name in ("pendulum", "mountaincar"):
+        env = envs.make(name)
+        low, high = env.observation_low, env.observation_high
+        rbf = RBF(low, high, 15, 0.1)
+        net = make_rbf(Config(), rbf.num_features, low, high)
+        for i in range(4):
+            obs = jax.random.uniform(jax.random.key(i), low.shape, minval=low, maxval=high)
+            chex.assert_trees_all_close(net.apply(jnp.eye(rbf.num_features), obs),
+                                        rbf.dense(obs), atol=1e-6)

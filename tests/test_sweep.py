@@ -46,7 +46,7 @@ def test_grid_shapes_and_axes():
     # the general path's per-action variance and the gradient truth (no exact gradient here)
     assert set(g.arrays) == set(trainer.Result.__dataclass_fields__) - {
         "config", "timings", "env_info", "sigma_grad_variance", "grad_variance_per_action",
-        *trainer.TRUTH_FIELDS}
+        "env_steps", *trainer.TRUTH_FIELDS}
     assert g.sigma.shape == g.returns.shape
     assert g.timings["computations"] == 2
     assert np.all(np.isfinite(g.returns))

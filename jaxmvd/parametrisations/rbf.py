@@ -1,6 +1,8 @@
-""""rbf": outputs linear in the full RBF grid, phi(s) from `jaxmvd.features.RBF.dense` (Appendix
-A), weights (n^d, out_dim) starting at zero: the paper's actor and critic in general form (the
-trainer's fast path computes the same thing with the factorised features)."""
+""""rbf": outputs linear in the full RBF grid phi(s) (Appendix A), weights (n^d, out_dim) starting
+at zero: the paper's actor and critic in general form (the trainer's fast path computes the same
+thing without forming phi). phi is built as kappa g_1 (x) ... (x) g_d from the d n per-dimension
+factors (`RBF.factors`), n^d products instead of `RBF.dense`'s n^d exponentials (the same
+values to float32 rounding; tests/test_general.py compares them)."""
 from __future__ import annotations
 
 import jax.numpy as jnp
@@ -15,7 +17,14 @@ def make_rbf(cfg, out_dim, low, high) -> Parametrisation:
     def init(key):
         return jnp.zeros((rbf.num_features, out_dim), jnp.float32)
 
+    def features(obs):
+        g = rbf.factors(obs)                    # (d, n): rbf has no padding (lane 1)
+        phi = g[0]
+        for k in range(1, rbf.dim):             # the meshgrid's order: the first axis slowest
+            phi = (phi[:, None] * g[k][None, :]).reshape(-1)
+        return rbf.kappa * phi
+
     def apply(w, obs):
-        return rbf.dense(obs) @ w
+        return features(obs) @ w
 
     return Parametrisation("rbf", init, apply, rbf.num_features * out_dim)

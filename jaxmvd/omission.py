@@ -1,0 +1,562 @@
+"""`python -m jaxmvd.omission`: which variance reduction can MVD do without? (the paper's Section 7)
+
+    python -m jaxmvd.omission                        # writes docs/omission/ (--out DIR to choose)
+    python -m jaxmvd.omission --tasks lqr --seeds 3 --budget-scale 0.1 --out /tmp/o   # quick
+
+The batched advantage actor-critic (`Config.a2c`, `jaxmvd.a2c`) with SF or MVD, on Pendulum-v1,
+MountainCarContinuous-v0, gymnax's Reacher-misc (2 actions; needs the `envs` extra) and the 4-D
+LQR (2 actions, linear policy, exact gradient). From a tuned baseline ("full": 16 envs x 8 steps,
+GAE(0.95), normalised advantages, SF's baseline V(s), MVD's common-random-number coupling, sigma
+annealed 0.5 -> 0.1), each technique is removed in turn, then all of them at once:
+
+    no baseline       SF: "sf-nobaseline" (weights G_t instead of A_t). MVD has none to remove.
+    no GAE            gae_lambda = 1: returns to the rollout's end instead of GAE(0.95)
+    no normalisation  normalize_advantage = False
+    no coupling       MVD: "mvd-uncoupled" (W' independent of W). SF has none.
+    one env           num_envs = 1 (the same env-step budget in 16 times as many, smaller updates)
+    no annealing      sigma_final = sigma_init: sigma fixed at 0.5
+    all off           every applicable one of the above
+
+Every cell of a task has the same budget of env steps per run, the branches' steps included
+(`jaxmvd.a2c.epochs_for_budget`: MVD, which steps 1 + 2D envs per step, gets 1/(1 + 2D) of SF's
+updates). The actor's step size of each estimator and task is chosen by a pilot on the full
+baseline (`--pilot-lrs`, PILOT_SEEDS seeds from root key seed + PILOT_KEY; best final return),
+then kept for its ablations. The final return of a run is the mean training return over the
+last LAST_FRACTION of its epochs; each ablation is compared with its full baseline by Welch's
+t-test over the seeds, and the p-values are Holm-adjusted over the whole study (the answers use
+the adjusted ones). On the LQR, each cell's cosine between the epoch's first update direction
+and the exact gradient (`Result.grad_cosine`) is reported too.
+
+The folder (written whole or not at all; `--replace` swaps an existing one) holds OMISSION.md
+(its answers are generated from the numbers), summary.json (every cell's `Result.summary()`,
+final returns, tests, the pilot) and the figures.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from jaxmvd.cli import (Parser, UsageError, _parse_float, _parse_int, add_compile_cache_flag,
+                        interrupted_exit, start_command, terminate_as_interrupt, train_cells,
+                        usage_exit)
+from jaxmvd.config import Config
+
+# task -> (env name, Config.a2c overrides, env steps per run of training, branches included)
+# (the paper's RBF features where the observation is bounded: on MountainCar they solve the task
+# where the MLP stays at the do-nothing return; 9 per dimension on Pendulum's 3-D observation)
+RBF = dict(policy="rbf", critic="rbf", critic_lr=1e-2)
+TASKS = {
+    "pendulum": ("pendulum", dict(RBF, rbf_per_dim=9, rbf_width=0.15), 480_000),
+    "mountaincar": ("mountaincar", dict(RBF), 800_000),
+    "reacher": ("gymnax:Reacher-misc", dict(), 250_000),
+    "lqr": ("lqr-4x2", dict(policy="linear"), 100_000),
+}
+TITLES = {"pendulum": "Pendulum-v1", "mountaincar": "MountainCarContinuous-v0",
+          "reacher": "gymnax Reacher-misc", "lqr": "LQR 4x2 (exact gradient)"}
+ESTIMATORS = ("sf", "mvd")
+# ablation -> {estimator: the changes to the full baseline, or None where it does not apply}
+ABLATIONS = {
+    "full": {"sf": {}, "mvd": {}},
+    "no baseline": {"sf": dict(estimator="sf-nobaseline"), "mvd": None},
+    "no GAE": {"sf": dict(gae_lambda=1.0), "mvd": dict(gae_lambda=1.0)},
+    "no normalisation": {"sf": dict(normalize_advantage=False),
+                         "mvd": dict(normalize_advantage=False)},
+    "no coupling": {"sf": None, "mvd": dict(estimator="mvd-uncoupled")},
+    "one env": {"sf": dict(num_envs=1), "mvd": dict(num_envs=1)},
+    "no annealing": {"sf": dict(sigma_final=0.5), "mvd": dict(sigma_final=0.5)},
+}
+NOT_APPLICABLE = {("no baseline", "mvd"): "MVD's Q+ - Q- has no baseline to remove",
+                  ("no coupling", "sf"): "SF has no branches to couple"}
+PILOT_LRS = (3e-4, 1e-3, 3e-3)
+PILOT_SEEDS = 3
+PILOT_KEY = 1000
+LAST_FRACTION = 0.2
+ALPHA = 0.05
+
+
+def build_parser():
+    parser = Parser(
+        prog="python -m jaxmvd.omission", allow_abbrev=False,
+        description="The paper's first open question: which variance-reduction techniques can "
+        "MVD do without? A batched actor-critic with SF or MVD, each technique removed in turn "
+        "at a matched env-step budget.",
+        epilog="Writes OMISSION.md, summary.json and figures. Exit status 2: usage error; 130: "
+        "interrupted (nothing written).")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help="output folder, which must not exist unless --replace "
+                             "(default: docs/omission)")
+    add_compile_cache_flag(parser)
+    parser.add_argument("--tasks", default=",".join(TASKS), metavar="TASK[,TASK...]",
+                        help=f"comma list of tasks ({', '.join(TASKS)}; default: all)")
+    parser.add_argument("--seeds", type=_parse_int, default=10, metavar="N",
+                        help="seeds per cell (default: 10)")
+    parser.add_argument("--seed", type=_parse_int, default=0, help="root seed (default: 0)")
+    parser.add_argument("--budget-scale", type=_parse_float, default=1.0, metavar="X",
+                        help="multiply every task's env-step budget by X (default: 1; "
+                             "budgets: " + ", ".join(f"{t} {b:,}" for t, (_, _, b)
+                                                     in TASKS.items()) + ")")
+    parser.add_argument("--pilot-lrs", default=",".join(f"{x:g}" for x in PILOT_LRS),
+                        metavar="LR[,LR...]", help="the pilot's actor_lr grid (default: "
+                        f"{','.join(f'{x:g}' for x in PILOT_LRS)})")
+    parser.add_argument("--replace", action="store_true",
+                        help="replace an existing output folder (else it is an error)")
+    # one jitted chunk per cell: a ragged last chunk would compile a second program
+    parser.add_argument("--chunk-epochs", type=_parse_int, default=10**9,
+                        help=argparse.SUPPRESS)
+    return parser
+
+
+def _parse_list(text, flag, parse, allowed=None):
+    items = [t.strip() for t in str(text).split(",") if t.strip()]
+    if not items:
+        raise UsageError(flag, f"{flag} {text!r}: give at least one value")
+    out = []
+    for item in items:
+        try:
+            value = parse(item)
+        except Exception:
+            raise UsageError(flag, f"{flag} value {item!r} is not valid") from None
+        if allowed is not None and value not in allowed:
+            raise UsageError(flag, f"{flag} value {item!r} is unknown; allowed: "
+                             f"{', '.join(allowed)}")
+        if value in out:
+            raise UsageError(flag, f"{flag} lists {item!r} twice")
+        out.append(value)
+    return tuple(out)
+
+
+def _positive_lr(text):
+    x = float(text)
+    if not math.isfinite(x) or x <= 0:
+        raise ValueError(text)
+    return x
+
+
+# ----------------------------------------------------------------------------------------------
+# Cells and numbers
+# ----------------------------------------------------------------------------------------------
+def base_config(task: str, estimator: str, seeds: int) -> Config:
+    env, overrides, _ = TASKS[task]
+    return Config.a2c(env, estimator, num_seeds=seeds, num_repeats=1, **overrides)
+
+
+def ablated(cfg: Config, ablation: str, estimator: str):
+    """cfg with `ablation` removed (None where it does not apply to the estimator)."""
+    if ablation == "all off":
+        changes = {}
+        for name, per in ABLATIONS.items():
+            if name != "full" and per[estimator] is not None:
+                changes.update(per[estimator])
+        return cfg.replace(**changes)
+    changes = ABLATIONS[ablation][estimator]
+    return None if changes is None else cfg.replace(**changes)
+
+
+def with_budget(cfg: Config, env, budget: int) -> Config:
+    from jaxmvd.a2c import epochs_for_budget
+    return cfg.replace(epochs=epochs_for_budget(cfg, env, budget))
+
+
+def last_epochs(cfg: Config) -> int:
+    return max(1, int(round(LAST_FRACTION * cfg.epochs)))
+
+
+def final_units(result) -> np.ndarray:
+    from jaxmvd.stats import final_units as units
+    return units(result, last_epochs(result.config))
+
+
+def holm(pvalues: list) -> list:
+    """Holm's step-down adjustment of a family of p-values (NaN stays NaN)."""
+    p = np.asarray(pvalues, np.float64)
+    ok = np.flatnonzero(np.isfinite(p))
+    out = np.full(p.shape, np.nan)
+    order = ok[np.argsort(p[ok])]
+    running = 0.0
+    for rank, i in enumerate(order):
+        running = max(running, min(1.0, (len(order) - rank) * p[i]))
+        out[i] = running
+    return out.tolist()
+
+
+def verdict(diff: float, p_adj: float, raw: float) -> str:
+    if not math.isfinite(p_adj):
+        return "too few seeds to tell"
+    if p_adj >= ALPHA:
+        return f"no detectable difference (Welch p = {raw:.2g}, Holm {p_adj:.2g})"
+    word = "better" if diff > 0 else "worse"
+    return f"{word} by {abs(diff):.1f} (Welch p = {raw:.2g}, Holm {p_adj:.2g})"
+
+
+def _mean_ci(x):
+    from jaxmvd.stats import t_ci95
+    x = np.asarray(x, np.float64)
+    if not x.size:
+        return math.nan, math.nan
+    m, h = t_ci95(x)
+    return float(m), float(h)
+
+
+def cosine_units(result) -> np.ndarray:
+    """Per seed, the mean over epochs of grad_cosine (healthy runs), on an env with the truth."""
+    from jaxmvd.stats import per_unit
+    c = np.nanmean(result.grad_cosine, axis=-1)
+    units = per_unit(c[..., None], result.diverged_epoch < 0)[..., 0]
+    return units[np.isfinite(units)]
+
+
+def tabulate(results: dict) -> dict:
+    """{(task, estimator, ablation): row} with final return mean/CI, the test against full, and
+    on the LQR the cosine to the true gradient."""
+    from jaxmvd.stats import welch
+    rows = {}
+    for (task, k, ab), r in results.items():
+        units = final_units(r)
+        mean, half = _mean_ci(units)
+        row = dict(task=task, estimator=k, ablation=ab, epochs=r.config.epochs,
+                   env_steps=r.summary()["env_steps"], final_mean=mean, final_ci95=half,
+                   final_units=units.tolist(), diverged=len(r.diverged_runs()),
+                   actor_lr=float(r.config.actor_lr))
+        if r.grad_cosine is not None:
+            row["cosine_mean"], row["cosine_ci95"] = _mean_ci(cosine_units(r))
+        if ab != "full":
+            test = welch(units, final_units(results[task, k, "full"]))
+            row.update(diff=test["diff"], p=test["p"])
+        rows[task, k, ab] = row
+    keys = [key for key, row in rows.items() if "p" in row]
+    for key, adj in zip(keys, holm([rows[key]["p"] for key in keys])):
+        rows[key]["p_holm"] = adj
+    return rows
+
+
+# ----------------------------------------------------------------------------------------------
+# Figures
+# ----------------------------------------------------------------------------------------------
+def plot_ablations(task: str, rows: dict, path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from jaxmvd.plots import _color
+    names = list(ABLATIONS) + ["all off"]
+    fig, ax = plt.subplots(figsize=(8, 4))
+    width = 0.38
+    for j, k in enumerate(ESTIMATORS):
+        xs, ms, hs = [], [], []
+        for i, ab in enumerate(names):
+            row = rows.get((task, k, ab))
+            if row is None:
+                continue
+            xs.append(i + (j - 0.5) * width)
+            ms.append(row["final_mean"])
+            hs.append(0.0 if not math.isfinite(row["final_ci95"]) else row["final_ci95"])
+        ax.bar(xs, ms, width, yerr=hs, capsize=3, color=_color(k, j), alpha=0.85,
+               label=k.upper())
+    ax.set_xticks(range(len(names)))
+    ax.set_xticklabels(names, rotation=20, fontsize="small")
+    ax.set_ylabel(f"final return (last {int(LAST_FRACTION * 100)}% of epochs)")
+    ax.set_title(f"{TITLES[task]}: each technique removed, matched env-step budget\n"
+                 "bars: mean over seeds, whiskers: 95% CI", fontsize="medium")
+    ax.axhline(0.0, color="black", linewidth=0.5)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_cosines(rows: dict, path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from jaxmvd.plots import _color
+    names = list(ABLATIONS) + ["all off"]
+    fig, ax = plt.subplots(figsize=(8, 4))
+    width = 0.38
+    for j, k in enumerate(ESTIMATORS):
+        xs, ms, hs = [], [], []
+        for i, ab in enumerate(names):
+            row = rows.get(("lqr", k, ab))
+            if row is None or "cosine_mean" not in row:
+                continue
+            xs.append(i + (j - 0.5) * width)
+            ms.append(row["cosine_mean"])
+            hs.append(0.0 if not math.isfinite(row["cosine_ci95"]) else row["cosine_ci95"])
+        ax.bar(xs, ms, width, yerr=hs, capsize=3, color=_color(k, j), alpha=0.85,
+               label=k.upper())
+    ax.set_xticks(range(len(names)))
+    ax.set_xticklabels(names, rotation=20, fontsize="small")
+    ax.set_ylim(-1.05, 1.05)
+    ax.axhline(0.0, color="black", linewidth=0.5)
+    ax.set_ylabel("cosine with the true dJ/d(K, b)")
+    ax.set_title(f"{TITLES['lqr']}: first update of each epoch against the exact gradient\n"
+                 "bars: mean over seeds of the mean over epochs, whiskers: 95% CI",
+                 fontsize="medium")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_curves(results: dict, tasks, path) -> None:
+    """The full baselines' training returns against env steps, one panel per task."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from jaxmvd.plots import draw_returns
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.5 * len(tasks), 3.6), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        draw_returns([results[task, k, "full"] for k in ESTIMATORS], ax, env_steps=True,
+                     title=f"{TITLES[task]}: full baseline")
+        ax.legend(fontsize="x-small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ----------------------------------------------------------------------------------------------
+# OMISSION.md: the answers, generated from the numbers
+# ----------------------------------------------------------------------------------------------
+def _fmt(m, h):
+    if not math.isfinite(m):
+        return "n/a"
+    return f"{m:.1f} ± {h:.1f}" if math.isfinite(h) else f"{m:.1f}"
+
+
+def answers(rows: dict, tasks) -> dict:
+    """Per estimator and ablation: on how many tasks it made no detectable difference, was
+    worse or better (Holm-adjusted Welch tests against the full baseline)."""
+    out = {}
+    for k in ESTIMATORS:
+        for ab in list(ABLATIONS)[1:] + ["all off"]:
+            counts = dict(worse=[], better=[], same=[], na=[])
+            for task in tasks:
+                row = rows.get((task, k, ab))
+                if row is None:
+                    counts["na"].append(task)
+                elif not math.isfinite(row.get("p_holm", math.nan)) or row["p_holm"] >= ALPHA:
+                    counts["same"].append(task)
+                else:
+                    counts["worse" if row["diff"] < 0 else "better"].append(task)
+            out[k, ab] = counts
+    return out
+
+
+def _names(tasks) -> str:
+    return ", ".join(TITLES[t].split(" (")[0] for t in tasks) if tasks else "none"
+
+
+def answer_text(rows: dict, tasks) -> str:
+    a = answers(rows, tasks)
+    lines = []
+    for k in ESTIMATORS:
+        keep = [ab for ab in list(ABLATIONS)[1:] if a[k, ab]["na"] != list(tasks)]
+        none_hurt = [ab for ab in keep if not a[k, ab]["worse"]]
+        hurt = [ab for ab in keep if a[k, ab]["worse"]]
+        lines.append(
+            f"- **{k.upper()}** can do without "
+            + (", ".join(f"*{ab}*" for ab in none_hurt) if none_hurt else "none of them")
+            + " (no task worse at the Holm-adjusted 5% level); "
+            + ("it needs " + "; ".join(f"*{ab}* (worse on {_names(a[k, ab]['worse'])})"
+                                      for ab in hurt) if hurt else "removing none of them "
+               "made any task worse")
+            + f". With all of them off it is worse on {_names(a[k, 'all off']['worse'])}"
+            + (f" and better on {_names(a[k, 'all off']['better'])}"
+               if a[k, "all off"]["better"] else "") + ".")
+    return "\n".join(lines)
+
+
+def omission_md(rows, tasks, pilot, chosen, seeds, budgets, total_wall, command) -> str:
+    out = ["# Which variance reduction can MVD do without?", "",
+           "The paper's Section 7 asks for \"an extensive study into what variance reduction "
+           "techniques can be omitted while using MVD\". This is that study for a batched "
+           "advantage actor-critic (`algorithm=\"a2c\"`, `Config.a2c`): each technique removed "
+           "in turn from a tuned baseline, at a matched env-step budget (branch steps counted), "
+           f"{seeds} seeds per cell. Generated by `{' '.join(command)}` in "
+           f"{total_wall / 60:.1f} min; every figure below is computed from summary.json's "
+           "numbers.", "",
+           "## Answer", "", answer_text(rows, tasks), "",
+           "Tests: Welch's t-test of each ablation's final return (mean training return over "
+           f"the last {int(LAST_FRACTION * 100)}% of epochs, per seed) against the full "
+           "baseline's, Holm-adjusted over all the study's comparisons; \"no detectable "
+           "difference\" is not evidence of no difference.", ""]
+    out += ["## Set-up", "",
+            "| task | env steps per run | SF epochs | MVD epochs | SF actor_lr | MVD actor_lr |",
+            "|---|---|---|---|---|---|"]
+    for task in tasks:
+        f_sf, f_mvd = rows[task, "sf", "full"], rows[task, "mvd", "full"]
+        out.append(f"| {TITLES[task]} | {budgets[task]:,} | {f_sf['epochs']} | "
+                   f"{f_mvd['epochs']} | {chosen[task, 'sf']:g} | {chosen[task, 'mvd']:g} |")
+    out += ["", "Baseline (`Config.a2c`): 16 envs x 8 steps per update, an epoch = ceil(L / 8) "
+            "updates, GAE(0.95), normalised advantages, tanh MLP (64, 64) critic and policy "
+            "mean (linear policy on the LQR), Adam (critic 1e-3), sigma annealed 0.5 -> 0.1 "
+            "per epoch. The actor's step size is the pilot's best of "
+            + ", ".join(f"{lr:g}" for lr in sorted({lr for row in pilot.values() for lr in row}))
+            + f" ({PILOT_SEEDS} seeds, another root key):", ""]
+    out += ["| task | estimator | " + " | ".join(f"lr {lr:g}" for lr in next(
+        iter(pilot.values()))) + " |", "|---|---|" + "---|" * len(next(iter(pilot.values())))]
+    for (task, k), row in pilot.items():
+        out.append(f"| {TITLES[task]} | {k} | " + " | ".join(
+            "n/a" if not math.isfinite(x) else f"{x:.1f}" for x in row.values()) + " |")
+    for task in tasks:
+        out += ["", f"## {TITLES[task]}", "",
+                f"![ablations](fig_ablation_{task}.png)", "",
+                "| removed | SF final return | SF against full | MVD final return | "
+                "MVD against full |", "|---|---|---|---|---|"]
+        for ab in list(ABLATIONS) + ["all off"]:
+            cells = []
+            for k in ESTIMATORS:
+                row = rows.get((task, k, ab))
+                if row is None:
+                    cells += ["n/a", NOT_APPLICABLE.get((ab, k), "n/a")]
+                    continue
+                vs = "(baseline)" if ab == "full" else verdict(row["diff"], row["p_holm"],
+                                                               row["p"])
+                div = f" ({row['diverged']} diverged)" if row["diverged"] else ""
+                cells += [_fmt(row["final_mean"], row["final_ci95"]) + div, vs]
+            out.append(f"| {ab} | " + " | ".join(cells) + " |")
+        if task == "lqr":
+            out += ["", "Cosine of each epoch's first update direction with the exact "
+                    "gradient dJ/d(K, b) (mean over epochs, then over seeds, ± 95% CI):", "",
+                    "![cosine](fig_lqr_cosine.png)", "", "| removed | SF | MVD |",
+                    "|---|---|---|"]
+            for ab in list(ABLATIONS) + ["all off"]:
+                cells = []
+                for k in ESTIMATORS:
+                    row = rows.get(("lqr", k, ab))
+                    cells.append("n/a" if row is None or "cosine_mean" not in row else
+                                 f"{row['cosine_mean']:.3f} ± {row['cosine_ci95']:.3f}")
+                out.append(f"| {ab} | " + " | ".join(cells) + " |")
+    out += ["", "## Learning curves of the baselines", "", "![curves](fig_curves.png)", "",
+            "## Limits", "",
+            "- One tuned hyperparameter (the actor's step size, from a 3-point pilot); the rest "
+            "are common defaults, not tuned per task or estimator.",
+            "- Budgets are small (see the set-up table): the cells compare early learning, and a "
+            "technique that matters only late in training is not seen.",
+            f"- {seeds} seeds per cell: only large effects are detectable, and the Holm "
+            "adjustment over the whole study makes the tests conservative.",
+            "- MVD's Q(s, a+-) = r+- + gamma V(s'+-) uses the learned critic (branch_horizon 1), "
+            "so MVD's gradient is as good as the critic; longer branches (branch_horizon > 1) "
+            "are not part of this study."]
+    return "\n".join(out) + "\n"
+
+
+# ----------------------------------------------------------------------------------------------
+# main
+# ----------------------------------------------------------------------------------------------
+def main(argv=None) -> int:
+    args, prog = start_command(build_parser, argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    shown, skip = [], False   # the command without --out DIR
+    for a in argv:
+        if skip or a.startswith("--out="):
+            skip = False
+            continue
+        if a == "--out":
+            skip = True
+            continue
+        shown.append(a)
+    command = prog.split() + shown
+    try:
+        import envs
+        tasks = _parse_list(args.tasks, "--tasks", str, tuple(TASKS))
+        lrs = _parse_list(args.pilot_lrs, "--pilot-lrs", _positive_lr)
+        if args.seeds < 2:
+            raise UsageError("--seeds", f"seeds={args.seeds}: Welch's test needs at least 2")
+        if not math.isfinite(args.budget_scale) or args.budget_scale <= 0:
+            raise UsageError("--budget-scale", f"budget_scale={args.budget_scale} must be > 0")
+        if not 0 <= args.seed < 2**32:
+            raise UsageError("--seed", f"seed={args.seed} must be an integer in [0, 2**32)")
+        out = Path(args.out or "docs/omission")
+        if not args.replace:
+            from jaxmvd.cli import check_out
+            check_out(out)
+        env_of, budgets = {}, {}
+        for task in tasks:
+            name, _, budget = TASKS[task]
+            try:
+                env_of[task] = envs.make(name)
+            except ImportError as err:
+                raise UsageError("--tasks", f"task {task!r} ({name}): {err}") from None
+            budgets[task] = max(1, int(round(budget * args.budget_scale)))
+        cells = {}   # (task, estimator, ablation) -> Config
+        for task in tasks:
+            for k in ESTIMATORS:
+                full = base_config(task, k, args.seeds)
+                for ab in list(ABLATIONS) + ["all off"]:
+                    cfg = ablated(full, ab, k)
+                    if cfg is not None:
+                        cells[task, k, ab] = with_budget(cfg, env_of[task], budgets[task])
+        from jaxmvd.trainer import check
+        for cfg in cells.values():
+            try:
+                check(cfg)
+            except ValueError as err:
+                raise UsageError("--tasks", str(err)) from None
+    except UsageError as err:
+        return usage_exit(prog, err)
+
+    start = time.perf_counter()
+    try:
+        with terminate_as_interrupt():
+            # Pilot: each estimator's actor_lr on each task's full baseline.
+            pilot_keys = [(task, k, lr) for task in tasks for k in ESTIMATORS for lr in lrs]
+            pilot_cfgs = [cells[task, k, "full"].replace(actor_lr=lr, num_seeds=PILOT_SEEDS)
+                          for task, k, lr in pilot_keys]
+            pilot_res = train_cells(pilot_cfgs, args.seed + PILOT_KEY, args.chunk_epochs,
+                                    prefix=lambda i: f"[pilot {i + 1}/{len(pilot_cfgs)}] "
+                                                     f"lr {pilot_keys[i][2]:g} ")
+            pilot, chosen = {}, {}
+            for (task, k, lr), r in zip(pilot_keys, pilot_res):
+                pilot.setdefault((task, k), {})[lr] = _mean_ci(final_units(r))[0]
+            for key, row in pilot.items():
+                finite = {lr: x for lr, x in row.items() if math.isfinite(x)}
+                chosen[key] = max(finite, key=finite.get) if finite else lrs[0]
+            keys = list(cells)
+            cfgs = [cells[key].replace(actor_lr=chosen[key[0], key[1]]) for key in keys]
+            res = train_cells(cfgs, args.seed, args.chunk_epochs,
+                              prefix=lambda i: f"[{i + 1}/{len(keys)}] {keys[i][2]} ")
+            results = dict(zip(keys, res))
+            rows = tabulate(results)
+
+            from jaxmvd.output import atomic_folder, replace_folder, write_json
+            import shutil
+            tmp_out = out.with_name(out.name + ".new") if args.replace else out
+            if args.replace and tmp_out.exists():
+                shutil.rmtree(tmp_out)
+            with atomic_folder(tmp_out) as tmp:
+                for task in tasks:
+                    plot_ablations(task, rows, tmp / f"fig_ablation_{task}.png")
+                if "lqr" in tasks:
+                    plot_cosines(rows, tmp / "fig_lqr_cosine.png")
+                plot_curves(results, tasks, tmp / "fig_curves.png")
+                total = time.perf_counter() - start
+                write_json(tmp / "summary.json", dict(
+                    cells={"/".join(key): dict(rows[key], summary=results[key].summary())
+                           for key in keys},
+                    answers={f"{k}/{ab}": v for (k, ab), v in answers(rows, tasks).items()},
+                    pilot={f"{t}/{k}": {f"{lr:g}": x for lr, x in row.items()}
+                           for (t, k), row in pilot.items()},
+                    chosen_actor_lr={f"{t}/{k}": lr for (t, k), lr in chosen.items()},
+                    budgets=budgets, seeds=args.seeds, root_seed=args.seed,
+                    total_wall_seconds=total, command=command))
+                (tmp / "OMISSION.md").write_text(omission_md(
+                    rows, tasks, pilot, chosen, args.seeds, budgets, total, command))
+            if args.replace:
+                replace_folder(tmp_out, out)
+    except KeyboardInterrupt as err:
+        return interrupted_exit(prog, err)
+
+    md = (out / "OMISSION.md").read_text()
+    print(md.split("## Set-up")[0].rstrip())
+    print(f"\nresults: {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
