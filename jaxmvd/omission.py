@@ -72,7 +72,11 @@ ABLATIONS = {
 }
 NOT_APPLICABLE = {("no baseline", "mvd"): "MVD's Q+ - Q- has no baseline to remove",
                   ("no coupling", "sf"): "SF has no branches to couple"}
-PILOT_LRS = (3e-4, 1e-3, 3e-3)
+# what each ablation removes, as the answers name it
+TECHNIQUE = {"no baseline": "the baseline", "no GAE": "GAE(0.95)",
+             "no normalisation": "advantage normalisation", "no coupling": "the coupling",
+             "one env": "16 parallel envs", "no annealing": "sigma's annealing"}
+PILOT_LRS = (3e-4, 1e-3, 3e-3, 1e-2)
 PILOT_SEEDS = 3
 PILOT_KEY = 1000
 LAST_FRACTION = 0.2
@@ -360,11 +364,15 @@ def answer_text(rows: dict, tasks) -> str:
         hurt = [ab for ab in keep if a[k, ab]["worse"]]
         lines.append(
             f"- **{k.upper()}** can do without "
-            + (", ".join(f"*{ab}*" for ab in none_hurt) if none_hurt else "none of them")
+            + (", ".join(f"*{TECHNIQUE[ab]}*" for ab in none_hurt) if none_hurt
+               else "none of them")
             + " (no task worse at the Holm-adjusted 5% level); "
-            + ("it needs " + "; ".join(f"*{ab}* (worse on {_names(a[k, ab]['worse'])})"
+            + ("it needs " + "; ".join(f"*{TECHNIQUE[ab]}* (worse without it on "
+                                      f"{_names(a[k, ab]['worse'])})"
                                       for ab in hurt) if hurt else "removing none of them "
                "made any task worse")
+            + "".join(f"; without *{TECHNIQUE[ab]}* it is better on {_names(a[k, ab]['better'])}"
+                      for ab in keep if a[k, ab]["better"])
             + f". With all of them off it is worse on {_names(a[k, 'all off']['worse'])}"
             + (f" and better on {_names(a[k, 'all off']['better'])}"
                if a[k, "all off"]["better"] else "") + ".")
@@ -393,9 +401,11 @@ def omission_md(rows, tasks, pilot, chosen, seeds, budgets, total_wall, command)
         out.append(f"| {TITLES[task]} | {budgets[task]:,} | {f_sf['epochs']} | "
                    f"{f_mvd['epochs']} | {chosen[task, 'sf']:g} | {chosen[task, 'mvd']:g} |")
     out += ["", "Baseline (`Config.a2c`): 16 envs x 8 steps per update, an epoch = ceil(L / 8) "
-            "updates, GAE(0.95), normalised advantages, tanh MLP (64, 64) critic and policy "
-            "mean (linear policy on the LQR), Adam (critic 1e-3), sigma annealed 0.5 -> 0.1 "
-            "per epoch. The actor's step size is the pilot's best of "
+            "updates, GAE(0.95), normalised advantages, Adam, sigma annealed 0.5 -> 0.1 per "
+            "epoch; policy mean and critic: the paper's RBF features on Pendulum (9 per "
+            "dimension, width 0.15) and MountainCar (15, width 0.1), critic step 1e-2; tanh MLPs "
+            "(64, 64) on Reacher (critic step 1e-3); on the LQR a linear policy (its exact "
+            "gradient) and an MLP critic. The actor's step size is the pilot's best of "
             + ", ".join(f"{lr:g}" for lr in sorted({lr for row in pilot.values() for lr in row}))
             + f" ({PILOT_SEEDS} seeds, another root key):", ""]
     out += ["| task | estimator | " + " | ".join(f"lr {lr:g}" for lr in next(
@@ -501,19 +511,25 @@ def main(argv=None) -> int:
     except UsageError as err:
         return usage_exit(prog, err)
 
+    import jax
+
+    from jaxmvd import sweep
     start = time.perf_counter()
     try:
         with terminate_as_interrupt():
-            # Pilot: each estimator's actor_lr on each task's full baseline.
-            pilot_keys = [(task, k, lr) for task in tasks for k in ESTIMATORS for lr in lrs]
-            pilot_cfgs = [cells[task, k, "full"].replace(actor_lr=lr, num_seeds=PILOT_SEEDS)
-                          for task, k, lr in pilot_keys]
-            pilot_res = train_cells(pilot_cfgs, args.seed + PILOT_KEY, args.chunk_epochs,
-                                    prefix=lambda i: f"[pilot {i + 1}/{len(pilot_cfgs)}] "
-                                                     f"lr {pilot_keys[i][2]:g} ")
+            # Pilot: each estimator's actor_lr on each task's full baseline, the lr grid as
+            # one sweep (one computation: the lrs are lanes beside the seeds).
             pilot, chosen = {}, {}
-            for (task, k, lr), r in zip(pilot_keys, pilot_res):
-                pilot.setdefault((task, k), {})[lr] = _mean_ci(final_units(r))[0]
+            pilot_keys = [(task, k) for task in tasks for k in ESTIMATORS]
+            for i, (task, k) in enumerate(pilot_keys):
+                cfg = cells[task, k, "full"].replace(num_seeds=PILOT_SEEDS)
+                print(f"[pilot {i + 1}/{len(pilot_keys)}] {task} {k}: actor_lr "
+                      f"{', '.join(f'{lr:g}' for lr in lrs)} x {PILOT_SEEDS} seeds x "
+                      f"{cfg.epochs} epochs", file=sys.stderr, flush=True)
+                grid = sweep(cfg, jax.random.key(args.seed + PILOT_KEY), actor_lr=list(lrs),
+                             chunk_epochs=args.chunk_epochs)
+                pilot[task, k] = {lr: _mean_ci(final_units(grid.point(actor_lr=lr)))[0]
+                                  for lr in lrs}
             for key, row in pilot.items():
                 finite = {lr: x for lr, x in row.items() if math.isfinite(x)}
                 chosen[key] = max(finite, key=finite.get) if finite else lrs[0]

@@ -1,0 +1,96 @@
+"""`python -m jaxmvd.omission`: the cells, the budget match, the tests and the generated answers."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+import envs
+from jaxmvd import omission
+from jaxmvd.a2c import env_steps_per_epoch
+
+
+def test_holm_adjustment_by_hand():
+    # sorted 0.01, 0.02, 0.04 of 4 finite: 4*0.01, max(that, 3*0.02), max(., 2*0.04), max(., 0.5)
+    adj = omission.holm([0.04, 0.01, float("nan"), 0.5, 0.02])
+    np.testing.assert_allclose(adj, [0.08, 0.04, np.nan, 0.5, 0.06])
+
+
+def test_every_ablation_changes_one_thing_and_all_off_changes_all():
+    env = envs.make("lqr-4x2")
+    for k in omission.ESTIMATORS:
+        full = omission.base_config("lqr", k, 10)
+        for ab, per in omission.ABLATIONS.items():
+            cfg = omission.ablated(full, ab, k)
+            if per[k] is None:
+                assert cfg is None and (ab, k) in omission.NOT_APPLICABLE
+                continue
+            changed = {f for f in full.to_dict() if getattr(cfg, f) != getattr(full, f)}
+            assert changed == set(per[k]), (ab, k)
+        off = omission.ablated(full, "all off", k)
+        assert off.num_envs == 1 and off.gae_lambda == 1.0 and not off.normalize_advantage
+        assert off.sigma_final == off.sigma_init
+        assert off.estimator == {"sf": "sf-nobaseline", "mvd": "mvd-uncoupled"}[k]
+        # the budget: MVD (1 + 2D = 5 env steps per step on the 2-action LQR) gets fewer epochs
+        budgeted = omission.with_budget(full, env, 100_000)
+        per_epoch = env_steps_per_epoch(budgeted, 2, 30)
+        assert budgeted.epochs * per_epoch <= 100_000 < (budgeted.epochs + 1) * per_epoch
+
+
+def _row(diff, p_holm):
+    return dict(diff=diff, p=p_holm / 2, p_holm=p_holm, final_mean=0.0, final_ci95=1.0)
+
+
+def test_answers_follow_the_numbers():
+    tasks = ("lqr", "pendulum")
+    rows = {}
+    for task in tasks:
+        for k in omission.ESTIMATORS:
+            for ab in list(omission.ABLATIONS)[1:] + ["all off"]:
+                if omission.ABLATIONS.get(ab, {k: {}})[k] is not None:
+                    rows[task, k, ab] = _row(-1.0, 0.5)
+    rows["pendulum", "mvd", "no GAE"] = _row(-40.0, 0.01)     # MVD needs GAE on Pendulum
+    rows["lqr", "sf", "one env"] = _row(+5.0, 0.001)          # SF better with one env there
+    text = omission.answer_text(rows, tasks)
+    mvd_line = next(line for line in text.splitlines() if "**MVD**" in line)
+    sf_line = next(line for line in text.splitlines() if "**SF**" in line)
+    assert "*GAE(0.95)* (worse without it on Pendulum-v1)" in mvd_line
+    assert "*the coupling*" in mvd_line.split("it needs")[0] and "baseline" not in mvd_line
+    assert "*16 parallel envs*" in sf_line.split("(no task")[0]    # better is not worse
+    assert "without *16 parallel envs* it is better on LQR 4x2" in sf_line
+    assert omission.verdict(-40.0, 0.01, 0.002).startswith("worse by 40.0")
+    assert omission.verdict(3.0, 0.3, 0.1).startswith("no detectable difference")
+
+
+def test_quick_study_writes_its_folder(tmp_path, capsys):
+    out = tmp_path / "om"
+    assert omission.main(["--tasks", "lqr", "--seeds", "2", "--budget-scale", "0.03",
+                          "--pilot-lrs", "1e-2", "--out", str(out)]) == 0
+    for name in ("OMISSION.md", "summary.json", "fig_ablation_lqr.png", "fig_lqr_cosine.png",
+                 "fig_curves.png"):
+        assert (out / name).stat().st_size > 0, name
+    summary = json.loads((out / "summary.json").read_text())
+    cells = summary["cells"]
+    assert "lqr/mvd/no baseline" not in cells and "lqr/sf/no coupling" not in cells
+    budget = summary["budgets"]["lqr"]
+    for name, row in cells.items():
+        assert row["env_steps"] <= budget and row["summary"]["env_steps"] == row["env_steps"]
+        assert len(row["final_units"]) == 2 and "cosine_mean" in row
+        if not name.endswith("/full"):
+            assert row["p_holm"] >= row["p"] or math.isnan(row["p"])
+    md = (out / "OMISSION.md").read_text()
+    assert "## Answer" in md and "Holm" in md
+    full = cells["lqr/sf/full"]
+    assert f"{full['final_mean']:.1f} ± {full['final_ci95']:.1f}" in md
+    assert "results:" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, flag", [(["--tasks", "atari"], "--tasks"),
+                                        (["--seeds", "1"], "--seeds"),
+                                        (["--pilot-lrs", "0"], "--pilot-lrs"),
+                                        (["--budget-scale", "-1"], "--budget-scale")])
+def test_bad_flags_are_one_line_usage_errors(argv, flag, tmp_path, capsys):
+    assert omission.main(argv + ["--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and flag in err[0], err
+    assert not (tmp_path / "x").exists()
