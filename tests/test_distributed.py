@@ -31,6 +31,9 @@ TIMEOUT = 150  # seconds for any one process (they take ~20 s on 2 busy cores)
 LIB = dict(env="pendulum", estimator="mvd", num_seeds=3, num_repeats=1, epochs=2,
            episode_length=24, rbf_per_dim=5, seed=5)
 SWEEP_LRS = [1e-4, 1e-3]  # a 2-point sweep of LIB's cell: 6 lanes over the 2 processes
+# algorithm "a2c" (jaxmvd.a2c) through the same executor: 3 runs of 2 envs each
+A2C = dict(env="lqr-1d", estimator="mvd", policy="linear", num_seeds=3, num_envs=2,
+           rollout_length=4, epochs=2, hidden=(8,))
 CLI = dict(env="pendulum", estimator="sf", num_seeds=3, num_repeats=1, epochs=2,
            episode_length=24, rbf_per_dim=5, seed=0)
 CLI_ARGS = ["--env", "pendulum", "--estimator", "sf", "--seeds", "3", "--repeats", "1",
@@ -59,8 +62,11 @@ cfg = Config.paper({cfg})
 r = train(cfg, jax.random.key({seed}), chunk_epochs=1)   # 2 chunks, one compiled program
 n_shards = len(shards)
 sw = jaxmvd.sweep(cfg, jax.random.key({seed}), actor_lr=SWEEP_LRS)   # 2 points x 3 runs
+n_sweep = len(shards)
+a2c = train(Config.a2c({a2c}), jax.random.key({seed}))
 np.savez({out!r}, shards=np.array(shards[:n_shards]), processes=jax.process_count(),
-         sweep_shards=np.array(shards[n_shards:]), sweep_returns=sw.returns,
+         a2c_returns=a2c.returns, a2c_grad_cosine=a2c.grad_cosine, a2c_env_steps=a2c.env_steps,
+         sweep_shards=np.array(shards[n_shards:n_sweep]), sweep_returns=sw.returns,
          sweep_actor=sw.actor_weights,
          devices=jax.device_count(), timings=np.array(sorted(r.timings.items()), dtype=object),
          **{{k: getattr(r, k) for k in {arrays!r}}})
@@ -83,6 +89,10 @@ kw = dict({lib}); seed = kw.pop("seed")
 sw = jaxmvd.sweep(Config.paper(**kw), jax.random.key(seed), devices=jax.devices()[:2],
                   actor_lr={lrs!r})
 np.savez({out!r} + "sweep.npz", returns=sw.returns, actor=sw.actor_weights)
+a2c = train(Config.a2c({a2c}), jax.random.key(seed),
+            devices=jax.devices()[:2])
+np.savez({out!r} + "a2c.npz", a2c_returns=a2c.returns, a2c_grad_cosine=a2c.grad_cosine,
+         a2c_env_steps=a2c.env_steps)
 """
 
 
@@ -135,7 +145,7 @@ def launched(tmp_path_factory):
         for pid in (0, 1):
             script = _LIBRARY.format(root=str(ROOT), port=lib_port, pid=pid, cfg=_cfg_text(LIB),
                                      seed=LIB["seed"], out=str(tmp / f"lib{pid}.npz"),
-                                     arrays=ARRAYS, lrs=SWEEP_LRS)
+                                     arrays=ARRAYS, lrs=SWEEP_LRS, a2c=_cfg_text(A2C))
             procs.start(f"lib{pid}", [sys.executable, "-c", script], devices=1, cwd=tmp)
             procs.start(f"cli{pid}", [sys.executable, "-m", "jaxmvd.run", *CLI_ARGS,
                                       "--out", str(tmp / "out"),
@@ -143,7 +153,8 @@ def launched(tmp_path_factory):
                                       "--num-processes", "2", "--process-id", str(pid)],
                         devices=2, cwd=tmp)
         reference = _REFERENCE.format(root=str(ROOT), lib=dict(LIB), cli=dict(CLI),
-                                      out=str(tmp / "ref_"), arrays=ARRAYS, lrs=SWEEP_LRS)
+                                      out=str(tmp / "ref_"), arrays=ARRAYS, lrs=SWEEP_LRS,
+                                      a2c=_cfg_text(A2C))
         procs.start("ref", [sys.executable, "-c", reference], devices=4, cwd=tmp)
         done = procs.wait(time.monotonic() + TIMEOUT)
     finally:
@@ -172,6 +183,16 @@ def test_two_processes_one_device_each_equal_one_process_on_two_devices(launched
         np.testing.assert_array_equal(p0[name], ref[name], err_msg=name)
     assert p0["returns"].shape == (3, 1, 2) and np.abs(p0["actor_weights"]).max() > 0
     assert (p0["timings"] == p1["timings"]).all()  # the timings too are the same everywhere
+
+
+def test_a2c_over_two_processes_equals_one_process(launched):
+    tmp, _ = launched
+    p0, p1 = _arrays(tmp / "lib0.npz"), _arrays(tmp / "lib1.npz")
+    ref = _arrays(tmp / "ref_a2c.npz")
+    for name in ("a2c_returns", "a2c_grad_cosine", "a2c_env_steps"):
+        np.testing.assert_array_equal(p0[name], p1[name], err_msg=name)
+        np.testing.assert_array_equal(p0[name], ref[name], err_msg=name)
+    assert p0["a2c_returns"].shape == (3, 1, 2) and p0["a2c_env_steps"][0, 0, -1] > 0
 
 
 def test_sweep_over_two_processes_equals_one_process(launched):
