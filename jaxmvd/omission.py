@@ -51,7 +51,7 @@ from jaxmvd.config import Config
 # where the MLP stays at the do-nothing return; 9 per dimension on Pendulum's 3-D observation)
 RBF = dict(policy="rbf", critic="rbf", critic_lr=1e-2)
 TASKS = {
-    "pendulum": ("pendulum", dict(RBF, rbf_per_dim=9, rbf_width=0.15), 480_000),
+    "pendulum": ("pendulum", dict(RBF, rbf_per_dim=9, rbf_width=0.15), 800_000),
     "mountaincar": ("mountaincar", dict(RBF), 800_000),
     "reacher": ("gymnax:Reacher-misc", dict(), 250_000),
     "lqr": ("lqr-4x2", dict(policy="linear"), 100_000),
