@@ -914,6 +914,22 @@ def run_command(args, prog: str, out, work, write):
     return None, result, main
 
 
+def shown_command(prog: str, argv=None) -> list:
+    """The command as it was typed, less --out DIR (no path of this machine in a generated
+    document)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    shown, skip = [], False
+    for a in argv:
+        if skip or a.startswith("--out="):
+            skip = False
+            continue
+        if a == "--out":
+            skip = True
+            continue
+        shown.append(a)
+    return prog.split() + shown
+
+
 def start_command(build, argv):
     """What every command does first: parse argv with the parser `build()` makes, quiet the NaN
     statistics warnings, turn on the persistent compilation cache. (One CPU device per core is `import jaxmvd`'s doing:

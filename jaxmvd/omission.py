@@ -42,8 +42,8 @@ from pathlib import Path
 import numpy as np
 
 from jaxmvd.cli import (Parser, UsageError, _parse_float, _parse_int, add_compile_cache_flag,
-                        interrupted_exit, start_command, terminate_as_interrupt, train_cells,
-                        usage_exit)
+                        interrupted_exit, shown_command, start_command, terminate_as_interrupt,
+                        train_cells, usage_exit)
 from jaxmvd.config import Config
 
 # task -> (env name, Config.a2c overrides, env steps per run of training, branches included)
@@ -241,7 +241,10 @@ def tabulate(results: dict) -> dict:
 # ----------------------------------------------------------------------------------------------
 # Figures
 # ----------------------------------------------------------------------------------------------
-def plot_ablations(task: str, rows: dict, path) -> None:
+def _ablation_bars(task: str, rows: dict, value: str, path, ylabel: str, title: str,
+                   ylim=None) -> None:
+    """One bar per (ablation, estimator) of rows[task, k, ab][value] with its 95% CI; bars
+    far outside the others' range are cut at the axis and their value written on them."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -249,62 +252,56 @@ def plot_ablations(task: str, rows: dict, path) -> None:
     names = list(ABLATIONS) + ["all off"]
     fig, ax = plt.subplots(figsize=(8, 4))
     width = 0.38
+    bars = []
     for j, k in enumerate(ESTIMATORS):
-        xs, ms, hs = [], [], []
         for i, ab in enumerate(names):
             row = rows.get((task, k, ab))
-            if row is None:
-                continue
-            xs.append(i + (j - 0.5) * width)
-            ms.append(row["final_mean"])
-            hs.append(0.0 if not math.isfinite(row["final_ci95"]) else row["final_ci95"])
-        ax.bar(xs, ms, width, yerr=hs, capsize=3, color=_color(k, j), alpha=0.85,
-               label=k.upper())
+            if row is not None and math.isfinite(row.get(value, math.nan)):
+                half = row[value.replace("_mean", "_ci95")]
+                bars.append((i + (j - 0.5) * width, row[value],
+                             half if math.isfinite(half) else 0.0, j, k))
+    if ylim is None and bars:  # a robust range: the middle half of the bars, widened
+        means = np.array([b[1] for b in bars])
+        q1, q3 = np.percentile(means, [25, 75])
+        spread = max(q3 - q1, 1e-9 + 0.1 * abs(np.median(means)))
+        lo, hi = min(0.0, q1 - 3 * spread), max(0.0, q3 + 3 * spread)
+        ylim = (lo, hi)
+    for j, k in enumerate(ESTIMATORS):
+        mine = [b for b in bars if b[4] == k]
+        if not mine:
+            continue
+        ax.bar([b[0] for b in mine], [float(np.clip(b[1], *ylim)) for b in mine], width,
+               yerr=[b[2] if ylim[0] <= b[1] <= ylim[1] else 0.0 for b in mine], capsize=3,
+               color=_color(k, j), alpha=0.85, label=k.upper())
+        for x, m, *_ in mine:
+            if not ylim[0] <= m <= ylim[1]:
+                ax.text(x, float(np.clip(m, *ylim)), f"{m:.3g}", rotation=90, fontsize="x-small",
+                        ha="center", va="bottom" if m > ylim[1] else "top")
+    ax.set_ylim(*ylim)
     ax.set_xticks(range(len(names)))
     ax.set_xticklabels(names, rotation=20, fontsize="small")
-    ax.set_ylabel(f"final return (last {int(LAST_FRACTION * 100)}% of epochs)")
-    ax.set_title(f"{TITLES[task]}: each technique removed, matched env-step budget\n"
-                 "bars: mean over seeds, whiskers: 95% CI", fontsize="medium")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize="medium")
     ax.axhline(0.0, color="black", linewidth=0.5)
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize="small")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_ablations(task: str, rows: dict, path) -> None:
+    _ablation_bars(task, rows, "final_mean", path,
+                   f"final return (last {int(LAST_FRACTION * 100)}% of epochs)",
+                   f"{TITLES[task]}: each technique removed, matched env-step budget\n"
+                   "bars: mean over seeds, whiskers: 95% CI")
 
 
 def plot_cosines(rows: dict, path) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from jaxmvd.plots import _color
-    names = list(ABLATIONS) + ["all off"]
-    fig, ax = plt.subplots(figsize=(8, 4))
-    width = 0.38
-    for j, k in enumerate(ESTIMATORS):
-        xs, ms, hs = [], [], []
-        for i, ab in enumerate(names):
-            row = rows.get(("lqr", k, ab))
-            if row is None or "cosine_mean" not in row:
-                continue
-            xs.append(i + (j - 0.5) * width)
-            ms.append(row["cosine_mean"])
-            hs.append(0.0 if not math.isfinite(row["cosine_ci95"]) else row["cosine_ci95"])
-        ax.bar(xs, ms, width, yerr=hs, capsize=3, color=_color(k, j), alpha=0.85,
-               label=k.upper())
-    ax.set_xticks(range(len(names)))
-    ax.set_xticklabels(names, rotation=20, fontsize="small")
-    ax.set_ylim(-1.05, 1.05)
-    ax.axhline(0.0, color="black", linewidth=0.5)
-    ax.set_ylabel("cosine with the true dJ/d(K, b)")
-    ax.set_title(f"{TITLES['lqr']}: first update of each epoch against the exact gradient\n"
-                 "bars: mean over seeds of the mean over epochs, whiskers: 95% CI",
-                 fontsize="medium")
-    ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize="small")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _ablation_bars("lqr", rows, "cosine_mean", path, "cosine with the true dJ/d(K, b)",
+                   f"{TITLES['lqr']}: first update of each epoch against the exact gradient\n"
+                   "bars: mean over seeds of the mean over epochs, whiskers: 95% CI",
+                   ylim=(-1.05, 1.05))
 
 
 def plot_curves(results: dict, tasks, path) -> None:
@@ -461,17 +458,7 @@ def omission_md(rows, tasks, pilot, chosen, seeds, budgets, total_wall, command)
 # ----------------------------------------------------------------------------------------------
 def main(argv=None) -> int:
     args, prog = start_command(build_parser, argv)
-    argv = list(sys.argv[1:] if argv is None else argv)
-    shown, skip = [], False   # the command without --out DIR
-    for a in argv:
-        if skip or a.startswith("--out="):
-            skip = False
-            continue
-        if a == "--out":
-            skip = True
-            continue
-        shown.append(a)
-    command = prog.split() + shown
+    command = shown_command(prog, argv)
     try:
         import envs
         tasks = _parse_list(args.tasks, "--tasks", str, tuple(TASKS))
@@ -540,12 +527,8 @@ def main(argv=None) -> int:
             results = dict(zip(keys, res))
             rows = tabulate(results)
 
-            from jaxmvd.output import atomic_folder, replace_folder, write_json
-            import shutil
-            tmp_out = out.with_name(out.name + ".new") if args.replace else out
-            if args.replace and tmp_out.exists():
-                shutil.rmtree(tmp_out)
-            with atomic_folder(tmp_out) as tmp:
+            from jaxmvd.output import study_folder, write_json
+            with study_folder(out, args.replace) as tmp:
                 for task in tasks:
                     plot_ablations(task, rows, tmp / f"fig_ablation_{task}.png")
                 if "lqr" in tasks:
@@ -563,8 +546,6 @@ def main(argv=None) -> int:
                     total_wall_seconds=total, command=command))
                 (tmp / "OMISSION.md").write_text(omission_md(
                     rows, tasks, pilot, chosen, args.seeds, budgets, total, command))
-            if args.replace:
-                replace_folder(tmp_out, out)
     except KeyboardInterrupt as err:
         return interrupted_exit(prog, err)
 

@@ -138,8 +138,6 @@ def atomic_folder(path) -> Iterator[Path]:
 
 def replace_folder(tmp, out) -> None:
     """Swap the complete folder tmp in at out, removing what was there (a `--replace`)."""
-    import shutil
-    import tempfile
     tmp, out = Path(tmp), Path(out)
     old = None
     if out.exists():
@@ -149,6 +147,20 @@ def replace_folder(tmp, out) -> None:
     tmp.rename(out)
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def study_folder(out, replace: bool) -> Iterator[Path]:
+    """`atomic_folder(out)`; with `replace`, built at out.new and swapped in for whatever is at
+    out once complete (the studies' `--replace`)."""
+    out = Path(out)
+    tmp_out = out.with_name(out.name + ".new") if replace else out
+    if replace and tmp_out.exists():
+        shutil.rmtree(tmp_out)
+    with atomic_folder(tmp_out) as tmp:
+        yield tmp
+    if replace:
+        replace_folder(tmp_out, out)
 
 
 def write_run(folder, results: Sequence, *, seed: int, command=None) -> None:
@@ -268,5 +280,5 @@ def load_results(folder) -> dict:
                     if prefix(k) + name in data.files} for k in kinds}
 
 
-__all__ = ["atomic_folder", "replace_folder", "write_run", "write_sweep", "load_sweep", "load_results", "write_json", "jsonable",
+__all__ = ["atomic_folder", "replace_folder", "study_folder", "write_run", "write_sweep", "load_sweep", "load_results", "write_json", "jsonable",
            "machine_info", "versions", "device_info", "cpu_model"]

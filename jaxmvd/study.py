@@ -22,7 +22,6 @@ each run's final reward). STUDY.md's answers are generated from these numbers.
 from __future__ import annotations
 
 import math
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -30,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from jaxmvd.cli import (UsageError, check_args, check_config, command_parser,
-                        interrupted_exit, make_config, max_weight_bytes, start_command,
-                        terminate_as_interrupt, train_cells, usage_exit)
+                        interrupted_exit, make_config, max_weight_bytes, shown_command,
+                        start_command, terminate_as_interrupt, train_cells, usage_exit)
 
 ENVS = ("pendulum", "mountaincar")
 ENV_TITLES = {"pendulum": "Pendulum", "mountaincar": "MountainCar"}
@@ -374,17 +373,7 @@ def study_md(*, fixed, learned, switch_cells, pilot, chosen, total_wall, command
 # ----------------------------------------------------------------------------------------------
 def main(argv=None) -> int:
     args, prog = start_command(build_parser, argv)
-    argv = list(sys.argv[1:] if argv is None else argv)
-    shown, skip = [], False   # the command without --out DIR: no path of this machine in STUDY.md
-    for a in argv:
-        if skip or a.startswith("--out="):
-            skip = False
-            continue
-        if a == "--out":
-            skip = True
-            continue
-        shown.append(a)
-    command = prog.split() + shown
+    command = shown_command(prog, argv)
     try:
         check_args(args)
         lrs = _parse_lrs(args.pilot_lrs)
@@ -453,11 +442,8 @@ def main(argv=None) -> int:
                 switch_cells[env] = ([fixed[env][SWITCH[0]]] + switch_cells[env]
                                      + [fixed[env][SWITCH[1]]])
 
-            from jaxmvd.output import atomic_folder, replace_folder, write_json
-            tmp_out = out.with_name(out.name + ".new") if args.replace else out
-            if args.replace and tmp_out.exists():
-                shutil.rmtree(tmp_out)
-            with atomic_folder(tmp_out) as tmp:
+            from jaxmvd.output import study_folder, write_json
+            with study_folder(out, args.replace) as tmp:
                 for env in ENVS:
                     plot_learned(env, fixed[env], learned[env],
                                  tmp / f"fig_learned_sigma_{env}.png")
@@ -485,8 +471,6 @@ def main(argv=None) -> int:
                     fixed=fixed, learned=learned, switch_cells=switch_cells, pilot=pilot,
                     chosen=chosen, total_wall=time.perf_counter() - start, command=command,
                     epochs_info=info))
-            if args.replace:
-                replace_folder(tmp_out, out)
     except KeyboardInterrupt as err:
         return interrupted_exit(prog, err)
 
