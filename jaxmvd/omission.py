@@ -276,7 +276,7 @@ def _ablation_bars(task: str, rows: dict, value: str, path, ylabel: str, title: 
         for x, m, *_ in mine:
             if not ylim[0] <= m <= ylim[1]:
                 ax.text(x, float(np.clip(m, *ylim)), f"{m:.3g}", rotation=90, fontsize="x-small",
-                        ha="center", va="bottom" if m > ylim[1] else "top")
+                        ha="center", va="top" if m > ylim[1] else "bottom", color="white")
     ax.set_ylim(*ylim)
     ax.set_xticks(range(len(names)))
     ax.set_xticklabels(names, rotation=20, fontsize="small")
