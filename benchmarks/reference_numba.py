@@ -13,16 +13,27 @@ Each epoch does what an epoch of `train` does:
 - the training episode (Algorithm 1 for SF, Algorithm 2 for MVD, one step at a time);
 - the evaluation episode: the mean action from a fresh initial state.
 
-The weights are the trainer's factorised RBF tensors: phi(s) = kappa g_1 (x) ... (x) g_d (see
+The weights are the trainer's factorised RBF tensors: phi(s) = kappa g_1 (x) g_2 (x) g_3 (see
 `jaxmvd/features.py`), a (15, 15, 16) float32 tensor for Pendulum (the last axis padded to 16
-with zero factors) and (1, 15, 16) for MountainCar (its leading factor is [1]). Every value is
-a factorised contraction, never a dense phi. Each step's rank-one updates theta += c phi(s_t),
-eta += c' phi(s_t) are applied lazily: they are held as (c, factors of s_t) and written inside
-the next step's single pass over each tensor, the same pass that computes that step's
-contractions (3 states for the critic under MVD: s', s'+, s'-; 1 for the actor: s'), so each
-tensor is read and written once per step. The values the step needs under the just-updated
-weights come in closed form from the kernel phi(s_t) . phi(s'), as in the trainer. The innermost
-loop runs over the tensor's last axis (16 float32s), which LLVM vectorises.
+with zero factors) and (1, 15, 16) for MountainCar (its leading factor is [1]), stored
+transposed as W[c, a * 16 + b] (16 rows of 256 floats for Pendulum, 16 of 16 for MountainCar,
+zero-padded), so that each value is per row one contiguous dot product and each rank-one update
+one contiguous axpy. Every value is a factorised contraction, never a dense phi. Each step's
+rank-one updates theta += c phi(s_t), eta += c' phi(s_t) are applied lazily: they are held as
+(c, factors of s_t) and written inside the next step's single pass over both tensors, the same
+pass that computes that step's contractions (theta . phi(s'), and V(s'), V(s'+), V(s'-) under
+MVD), so each entry of each tensor is read and written once per step, in a register in
+between. The values the step needs under the just-updated weights come in closed form from the
+kernel phi(s_t) . phi(s'), as in the trainer.
+
+What makes it fast (each measured, benchmarks/results/cpu_time.md and README's speed section):
+- no allocation inside an episode: every buffer is allocated once per run;
+- one pass over both tensors per step (not one per tensor), rows of a whole number of vectors;
+- the RBF factors' exps vectorised: `_exp_neg` is a polynomial exp (Cephes' expf) that LLVM
+  vectorises over a factor's 16 lanes, where `math.exp` is a scalar libm call per entry;
+- float32 throughout, fastmath's reassoc/contract on the passes (their sums vectorise);
+- `prange` over runs outside the epoch loop (a thread trains whole runs), handed out one run at
+  a time, and each run's random state on its own cache line (no false sharing).
 
 Random numbers: each run has its own splitmix64 stream seeded from (seed, run), so the results
 do not depend on the number of threads; they are not the trainer's JAX streams (the two are
@@ -211,11 +222,53 @@ def env_obs(env, q0, q1, obs):
 # ----------------------------------------------------------------------------------------------
 # Factorised RBF features and values
 # ----------------------------------------------------------------------------------------------
+# A state x is held as its three factors g (3, PAD), g_k(x_k) = exp(-(z_k - centre)^2 / (2 0.1^2))
+# on the tensor's axes (zero beyond 15; MountainCar's leading factor is [1, 0, ...]), and the
+# products of its first two, h[a * PAD + b] = g[0, a] g[1, b] (A * PAD floats, A = 15 or 1).
+# The weights are stored transposed from the trainer's (A, B, C) tensor, as W[c, a * PAD + b]
+# (PAD rows, row c = 15 always zero): then every value is, per row c, one contiguous dot product
+# of A * PAD floats, and every rank-one update one contiguous axpy, with the vector accumulators
+# in registers (LLVM vectorises the row loops; fastmath's reassoc lets it split the sums).
+CENTRES = np.array([-1.0 + 2.0 * c / (RBF_PER_DIM - 1) for c in range(PAD)], np.float32)
+
+# The passes' sums may be reassociated (that is what lets LLVM vectorise them); no nnan / ninf:
+# divergence must stay visible.
+FAST = {"reassoc", "contract", "nsz", "arcp"}
+
+
+@intrinsic
+def _as_float32(typingctx, bits):
+    """The float32 with the bits of the int32 `bits` (a bitcast, which LLVM vectorises)."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.FloatType())
+    return types.float32(types.int32), codegen
+
+
+@njit(cache=True, inline="always", fastmath=FAST)
+def _exp_neg(x):
+    """exp(x) for x <= 0 in float32, written so that a loop over it vectorises (no libm call):
+    Cephes' expf (Cody-Waite reduction to [-ln2/2, ln2/2], degree-6 polynomial, about 1 ulp),
+    then the power of two from its exponent bits; 0 below -87.3, where exp(x) is a denormal that
+    the flushed arithmetic (as XLA's) makes 0 anyway."""
+    xc = max(x, F32(-87.3))
+    n = np.floor(xc * F32(1.44269504) + F32(0.5))
+    r = xc - n * F32(0.693359375) - n * F32(-2.12194440e-4)
+    p = F32(1.9875691500e-4)
+    p = p * r + F32(1.3981999507e-3)
+    p = p * r + F32(8.3334519073e-3)
+    p = p * r + F32(4.1665795894e-2)
+    p = p * r + F32(1.6666665459e-1)
+    p = p * r + F32(5.0000001201e-1)
+    p = p * r * r + r + F32(1.0)
+    two_n = _as_float32((np.int32(n) + np.int32(127)) << np.int32(23))
+    return p * two_n if x >= F32(-87.3) else F32(0.0)
+
+
 @njit(cache=True, inline="always")
-def features(obs, low, high, g):
-    """The factors of phi(obs) as the weight tensor's three axes see them, g (3, PAD): for
-    Pendulum g_k(z_k) = exp(-(z_k - linspace(-1, 1, 15))^2 / (2 0.1^2)), zero beyond 15; for
-    MountainCar (2 dims) g[0] = [1, 0, ...] and the two dims are g[1], g[2]."""
+def features(obs, low, high, g, h):
+    """The factors g (3, PAD) of phi(obs) and their pair products h (A * PAD): for Pendulum
+    g_k(z_k) = exp(-(z_k - linspace(-1, 1, 15))^2 / (2 0.1^2)), zero beyond 15; for MountainCar
+    (2 dims) g[0] = [1, 0, ...] and the two dims are g[1], g[2]."""
     d = low.shape[0]
     off = 3 - d
     if off:
@@ -225,11 +278,21 @@ def features(obs, low, high, g):
     inv = F32(-1.0 / (2.0 * RBF_WIDTH * RBF_WIDTH))
     for k in range(d):
         z = F32(2.0) * (obs[k] - low[k]) / (high[k] - low[k]) - F32(1.0)
-        for c in range(RBF_PER_DIM):
-            x = z - F32(-1.0 + 2.0 * c / (RBF_PER_DIM - 1))
-            g[off + k, c] = F32(math.exp(inv * x * x))
-        for c in range(RBF_PER_DIM, PAD):
-            g[off + k, c] = F32(0.0)
+        row = g[off + k]
+        for c in range(PAD):                  # 16 lanes, one vector
+            x = z - CENTRES[c]
+            row[c] = _exp_neg(inv * x * x)
+        row[PAD - 1] = F32(0.0)
+    pairs(g, h.shape[0] // PAD, h)
+
+
+@njit(cache=True, inline="always")
+def pairs(g, A, h):
+    """h[a * PAD + b] = g[0, a] g[1, b] for a < A."""
+    for a in range(A):
+        ga = g[0, a]
+        for b in range(PAD):
+            h[a * PAD + b] = ga * g[1, b]
 
 
 @njit(cache=True, inline="always")
@@ -244,143 +307,106 @@ def kernel(g1, g2):
     return out
 
 
-@njit(cache=True, inline="always")
-def values(w, gs, nstates, out):
-    """out[j] = w . phi(x_j) for the factors gs[j] (3, PAD) of nstates states: one pass over w."""
-    A, B = w.shape[0], w.shape[1]
-    for j in range(nstates):
-        out[j] = F32(0.0)
-    acc = np.zeros(PAD, np.float32)
-    for j in range(nstates):
-        for a in range(A):
-            ga = gs[j, 0, a]
-            if ga == F32(0.0):
-                continue
-            for c in range(PAD):
-                acc[c] = F32(0.0)
-            for b in range(B):
-                gab = ga * gs[j, 1, b]
-                for c in range(PAD):
-                    acc[c] += gab * w[a, b, c]
-            s = F32(0.0)
-            for c in range(PAD):
-                s += acc[c] * gs[j, 2, c]
-            out[j] += s
-    for j in range(nstates):
-        out[j] *= _KAPPA
-
-
-# The passes over a weight tensor: w seen as (A, B * PAD), each a-row of 240 contiguous floats,
-# against the outer products of the states' last two factors (240 floats each, formed once per
-# call). The sums over a row are reductions that LLVM vectorises only when it may reassociate
-# them, hence fastmath's reassoc and contract (no nnan / ninf: divergence must stay visible).
-FAST = {"reassoc", "contract", "nsz", "arcp"}
-
-
-@njit(cache=True, inline="always")
-def _outer2(g, out):
-    """out[b * PAD + c] = g[1, b] g[2, c], the last two factors' outer product."""
-    for b in range(RBF_PER_DIM):
-        for c in range(PAD):
-            out[b * PAD + c] = g[1, b] * g[2, c]
-
-
 @njit(cache=True, fastmath=FAST)
-def update_and_values3(w, coef, gu, gs, out):
-    """w += coef phi(u) (u given by its factors gu), and out[j] = (updated w) . phi(x_j) for the
-    three states gs[0..2], in one pass over w: each entry is updated and contracted with the
-    three states' factors while it is in registers (the critic's pass of an MVD step: V(s'),
-    V(s'+), V(s'-))."""
-    A, n = w.shape[0], RBF_PER_DIM * PAD
-    flat = w.reshape(A, n)
-    u, h0, h1, h2 = (np.empty(n, np.float32), np.empty(n, np.float32), np.empty(n, np.float32),
-                     np.empty(n, np.float32))
-    _outer2(gu, u)
-    _outer2(gs[0], h0)
-    _outer2(gs[1], h1)
-    _outer2(gs[2], h2)
-    o0, o1, o2 = F32(0.0), F32(0.0), F32(0.0)
-    cu = coef * _KAPPA
-    for a in range(A):
-        ua = cu * gu[0, a]
-        row = flat[a]
-        s0, s1, s2 = F32(0.0), F32(0.0), F32(0.0)
-        for i in range(n):
-            x = row[i] + ua * u[i]
-            row[i] = x
-            s0 += h0[i] * x
-            s1 += h1[i] * x
-            s2 += h2[i] * x
-        o0 += gs[0, 0, a] * s0
-        o1 += gs[1, 0, a] * s1
-        o2 += gs[2, 0, a] * s2
-    out[0], out[1], out[2] = o0 * _KAPPA, o1 * _KAPPA, o2 * _KAPPA
-
-
-@njit(cache=True, fastmath=FAST)
-def update_and_value(w, coef, gu, g):
-    """w += coef phi(u), and (updated w) . phi(x) for the factors g of x, in one pass over w."""
-    A, n = w.shape[0], RBF_PER_DIM * PAD
-    flat = w.reshape(A, n)
-    u, h = np.empty(n, np.float32), np.empty(n, np.float32)
-    _outer2(gu, u)
-    _outer2(g, h)
+def value(w, h, g2):
+    """w . phi(x) for x given by its pair products h and last factor g2 (one pass over w)."""
+    R = h.shape[0]
     out = F32(0.0)
-    cu = coef * _KAPPA
-    for a in range(A):
-        ua = cu * gu[0, a]
-        row = flat[a]
+    for c in range(RBF_PER_DIM):
+        row = w[c]
         s = F32(0.0)
-        for i in range(n):
-            x = row[i] + ua * u[i]
-            row[i] = x
-            s += h[i] * x
-        out += g[0, a] * s
+        for r in range(R):
+            s += h[r] * row[r]
+        out += g2[c] * s
     return out * _KAPPA
 
 
 @njit(cache=True, fastmath=FAST)
-def value(w, g):
-    """w . phi(x) for the factors g of x."""
-    A, n = w.shape[0], RBF_PER_DIM * PAD
-    flat = w.reshape(A, n)
-    h = np.empty(n, np.float32)
-    _outer2(g, h)
-    out = F32(0.0)
-    for a in range(A):
-        row = flat[a]
-        s = F32(0.0)
-        for i in range(n):
-            s += h[i] * row[i]
-        out += g[0, a] * s
-    return out * _KAPPA
+def values(w, hs, gs, n, out):
+    """out[j] = w . phi(x_j) for the first n states (pair products hs[j], factors gs[j])."""
+    for j in range(n):
+        out[j] = value(w, hs[j], gs[j, 2])
 
 
-@njit(cache=True, inline="always")
-def add_outer(w, coef, gu):
+@njit(cache=True, fastmath=FAST)
+def add_outer(w, coef, hu, gu2):
     """w += coef phi(u): a rank-one update (the lazy update's last flush)."""
-    A, B = w.shape[0], w.shape[1]
-    cu = coef * _KAPPA
-    for a in range(A):
-        ua = cu * gu[0, a]
-        for b in range(B):
-            uab = ua * gu[1, b]
-            for c in range(PAD):
-                w[a, b, c] += uab * gu[2, c]
+    R = hu.shape[0]
+    ck = coef * _KAPPA
+    for c in range(RBF_PER_DIM):
+        uc = ck * gu2[c]
+        row = w[c]
+        for r in range(R):
+            row[r] += uc * hu[r]
+
+
+@njit(cache=True, fastmath=FAST)
+def step_pass_mvd(theta, eta, c_theta, c_eta, hu, gu2, hs, gs, out):
+    """One MVD step's pass over both tensors: theta += c_theta phi(u), eta += c_eta phi(u) (the
+    last step's updates, u = s_t given by its pair products hu and last factor gu2), and, under
+    the updated weights, out = theta . phi(s'), V(s'), V(s'+), V(s'-) for the three states
+    hs[j], gs[j]. Each entry of each tensor is read once, updated and contracted while it is in
+    a register, and written once."""
+    R = hu.shape[0]
+    ct, ce = c_theta * _KAPPA, c_eta * _KAPPA
+    h0, h1, h2 = hs[0], hs[1], hs[2]
+    ot, o0, o1, o2 = F32(0.0), F32(0.0), F32(0.0), F32(0.0)
+    for c in range(RBF_PER_DIM):
+        ut, ue = ct * gu2[c], ce * gu2[c]
+        trow, erow = theta[c], eta[c]
+        st, s0, s1, s2 = F32(0.0), F32(0.0), F32(0.0), F32(0.0)
+        for r in range(R):
+            p = hu[r]
+            y = trow[r] + ut * p
+            trow[r] = y
+            x = erow[r] + ue * p
+            erow[r] = x
+            st += h0[r] * y
+            s0 += h0[r] * x
+            s1 += h1[r] * x
+            s2 += h2[r] * x
+        ot += gs[0, 2, c] * st
+        o0 += gs[0, 2, c] * s0
+        o1 += gs[1, 2, c] * s1
+        o2 += gs[2, 2, c] * s2
+    out[0], out[1], out[2], out[3] = ot * _KAPPA, o0 * _KAPPA, o1 * _KAPPA, o2 * _KAPPA
+
+
+@njit(cache=True, fastmath=FAST)
+def step_pass_sf(theta, eta, c_theta, c_eta, hu, gu2, h, g2, out):
+    """One SF step's pass over both tensors: the last step's updates, then theta . phi(s') and
+    V(s') under the updated weights (out[0], out[1]); one read and one write of each entry."""
+    R = hu.shape[0]
+    ct, ce = c_theta * _KAPPA, c_eta * _KAPPA
+    ot, o0 = F32(0.0), F32(0.0)
+    for c in range(RBF_PER_DIM):
+        ut, ue = ct * gu2[c], ce * gu2[c]
+        trow, erow = theta[c], eta[c]
+        st, s0 = F32(0.0), F32(0.0)
+        for r in range(R):
+            p = hu[r]
+            y = trow[r] + ut * p
+            trow[r] = y
+            x = erow[r] + ue * p
+            erow[r] = x
+            st += h[r] * y
+            s0 += h[r] * x
+        ot += g2[c] * st
+        o0 += g2[c] * s0
+    out[0], out[1] = ot * _KAPPA, o0 * _KAPPA
 
 
 # ----------------------------------------------------------------------------------------------
 # One run: every epoch
 # ----------------------------------------------------------------------------------------------
 @njit(cache=True)
-def probe(env, mvd, q0, q1, mu, v, sigma, eta, rng, low, high, gp, vals, rew, dn, obs):
+def probe(env, mvd, q0, q1, mu, v, sigma, eta, rng, low, high, gp, hp, acts, vals, rew, dn,
+          draws, obs):
     """Variance (ddof 1) of PROBE_SAMPLES estimates of dJ/dmu at the state (q0, q1), nothing
     updated: SF (Q(a) - V(s)) (a - mu) / sigma^2, MVD c (Q(a+) - Q(a-)); every Q one env step
-    from the state plus gamma V(s') (V(s') = 0 if that step terminates); the critic's values of
-    all the probe's next states in one pass over eta."""
+    from the state plus gamma V(s') (V(s') = 0 if that step terminates)."""
     per = 2 if mvd else 1
     ns = per * PROBE_SAMPLES
-    acts = np.empty(ns, np.float32)
     for i in range(PROBE_SAMPLES):
         if mvd:
             wdraw = sigma * _weibull(rng)
@@ -391,10 +417,9 @@ def probe(env, mvd, q0, q1, mu, v, sigma, eta, rng, low, high, gp, vals, rew, dn
         n0, n1, r, d = env_step(env, q0, q1, acts[j])
         rew[j], dn[j] = r, d
         env_obs(env, n0, n1, obs)
-        features(obs, low, high, gp[j])
-    values(eta, gp, ns, vals)
+        features(obs, low, high, gp[j], hp[j])
+    values(eta, hp, gp, ns, vals)
     gamma = F32(GAMMA)
-    draws = np.empty(PROBE_SAMPLES, np.float32)
     for i in range(PROBE_SAMPLES):
         if mvd:
             qp = rew[2 * i] + gamma * (F32(1.0) - dn[2 * i]) * vals[2 * i]
@@ -417,20 +442,29 @@ def probe(env, mvd, q0, q1, mu, v, sigma, eta, rng, low, high, gp, vals, rew, dn
 def run_one(env, mvd, epochs, length, low, high, rng, theta, eta, returns, eval_returns,
             grad_variance):
     """Every epoch of one run (probe, training episode, evaluation) on its weights theta, eta
-    (updated in place), its rng state (1 uint64) and its rows of the outputs."""
+    (PAD, A * PAD), updated in place, its rng state (1 uint64) and its rows of the outputs.
+    Every buffer is allocated here, once per run; the steps allocate nothing."""
+    R = theta.shape[1]
     obs = np.zeros(3, np.float32)
     q = np.zeros(2, np.float32)
-    g = np.zeros((3, PAD), np.float32)            # factors of s_t
-    gu = np.zeros((3, PAD), np.float32)           # factors of the pending update's state
-    gs = np.zeros((3, 3, PAD), np.float32)        # factors of s', s'+, s'-
+    g = np.zeros((3, PAD), np.float32)            # s_t: factors, pair products
+    h = np.zeros(R, np.float32)
+    gu = np.zeros((3, PAD), np.float32)           # the pending update's state (s_{t-1})
+    hu = np.zeros(R, np.float32)
+    gs = np.zeros((3, 3, PAD), np.float32)        # s', s'+, s'-
+    hs = np.zeros((3, R), np.float32)
     gp = np.zeros((2 * PROBE_SAMPLES, 3, PAD), np.float32)
+    hp = np.zeros((2 * PROBE_SAMPLES, R), np.float32)
     vals = np.zeros(2 * PROBE_SAMPLES, np.float32)
     rew = np.zeros(2 * PROBE_SAMPLES, np.float32)
     dn = np.zeros(2 * PROBE_SAMPLES, np.float32)
+    pacts = np.zeros(2 * PROBE_SAMPLES, np.float32)
+    draws = np.zeros(PROBE_SAMPLES, np.float32)
     acts = np.zeros(3, np.float32)
     nq0 = np.zeros(3, np.float32)
     nq1 = np.zeros(3, np.float32)
     qv = np.zeros(3, np.float32)
+    sv = np.zeros(4, np.float32)                  # a step pass's values
     nb = 3 if mvd else 1                          # env steps (and critic values) per step
     gamma, alr, clr = F32(GAMMA), F32(ACTOR_LR), F32(CRITIC_LR)
     for ep in range(epochs):
@@ -439,10 +473,10 @@ def run_one(env, mvd, epochs, length, low, high, rng, theta, eta, returns, eval_
         env_reset(env, rng, q)
         q0, q1 = q[0], q[1]
         env_obs(env, q0, q1, obs)
-        features(obs, low, high, g)
-        mu, v = value(theta, g), value(eta, g)
-        grad_variance[ep] = probe(env, mvd, q0, q1, mu, v, sigma, eta, rng, low, high, gp, vals,
-                                  rew, dn, obs)
+        features(obs, low, high, g, h)
+        mu, v = value(theta, h, g[2]), value(eta, h, g[2])
+        grad_variance[ep] = probe(env, mvd, q0, q1, mu, v, sigma, eta, rng, low, high, gp, hp,
+                                  pacts, vals, rew, dn, draws, obs)
         # --- the training episode; each step's updates applied inside the next step's pass --
         pend_theta, pend_eta = F32(0.0), F32(0.0)
         alive, ret = F32(1.0), F32(0.0)
@@ -455,14 +489,16 @@ def run_one(env, mvd, epochs, length, low, high, rng, theta, eta, returns, eval_
             for k in range(nb):
                 nq0[k], nq1[k], rew[k], dn[k] = env_step(env, q0, q1, acts[k])
                 env_obs(env, nq0[k], nq1[k], obs)
-                features(obs, low, high, gs[k])
-            # eta: last step's update, then V(s') (and V(s'+), V(s'-)) in the same pass
+                features(obs, low, high, gs[k], hs[k])
+            # one pass over theta and eta: last step's updates, then theta . phi(s'), V(s') (and
+            # V(s'+), V(s'-)) under them
             if mvd:
-                update_and_values3(eta, pend_eta, gu, gs, vals)
+                step_pass_mvd(theta, eta, pend_theta, pend_eta, hu, gu[2], hs, gs, sv)
             else:
-                vals[0] = update_and_value(eta, pend_eta, gu, gs[0])
-            # theta: last step's update, then theta . phi(s') in the same pass
-            mu_old = update_and_value(theta, pend_theta, gu, gs[0])
+                step_pass_sf(theta, eta, pend_theta, pend_eta, hu, gu[2], hs[0], gs[0, 2], sv)
+            mu_old = sv[0]
+            for k in range(nb):
+                vals[k] = sv[1 + k]
             last = F32(1.0) if t < length - 1 else F32(0.0)  # V(s') = 0 at the time limit
             for k in range(nb):
                 qv[k] = rew[k] + gamma * (F32(1.0) - dn[k]) * last * vals[k]
@@ -479,15 +515,17 @@ def run_one(env, mvd, epochs, length, low, high, rng, theta, eta, returns, eval_
             mu = mu_old + c_theta * k_next        # theta . phi(s_{t+1}), updated theta
             v = vals[0] + c_eta * k_next          # V(s_{t+1}), updated eta
             pend_theta, pend_eta = c_theta, c_eta
-            gu[:, :] = g
-            g[:, :] = gs[0]
+            gu[:, :] = g                          # s_t becomes the pending update's state
+            hu[:] = h
+            g[:, :] = gs[0]                       # s_{t+1} becomes s_t
+            h[:] = hs[0]
             q0, q1 = nq0[0], nq1[0]
             ret += alive * rew[0]
             alive *= F32(1.0) - dn[0]
             if alive == F32(0.0):
                 break
-        add_outer(theta, pend_theta, gu)
-        add_outer(eta, pend_eta, gu)
+        add_outer(theta, pend_theta, hu, gu[2])
+        add_outer(eta, pend_eta, hu, gu[2])
         returns[ep] = ret
         # --- the evaluation episode: the mean action from a fresh state ---------------------
         env_reset(env, rng, q)
@@ -495,8 +533,8 @@ def run_one(env, mvd, epochs, length, low, high, rng, theta, eta, returns, eval_
         total = F32(0.0)
         for t in range(length):
             env_obs(env, q0, q1, obs)
-            features(obs, low, high, g)
-            q0, q1, r, d = env_step(env, q0, q1, value(theta, g))
+            features(obs, low, high, g, h)
+            q0, q1, r, d = env_step(env, q0, q1, value(theta, h, g[2]))
             total += r
             if d > F32(0.0):
                 break
@@ -506,6 +544,7 @@ def run_one(env, mvd, epochs, length, low, high, rng, theta, eta, returns, eval_
 @njit(cache=True, parallel=True)
 def run_all(env, mvd, epochs, length, low, high, rngs, theta, eta, returns, eval_returns,
             grad_variance):
+    """Every run, parallel over runs: each thread trains whole runs, every epoch of each."""
     for i in prange(rngs.shape[0]):
         old = _flush_denormals()               # this worker thread's MXCSR, restored below
         run_one(env, mvd, epochs, length, low, high, rngs[i], theta[i], eta[i], returns[i],
@@ -514,14 +553,44 @@ def run_all(env, mvd, epochs, length, low, high, rngs, theta, eta, returns, eval
 
 
 def seeds(seed: int, runs: int) -> np.ndarray:
-    """(runs, 1) uint64 splitmix64 states, one stream per run, from (seed, run)."""
+    """(runs, 8) uint64: column 0 is each run's splitmix64 state, one stream per run, from (seed,
+    run); the other 7 pad each state to its own 64-byte cache line, so that two threads'
+    runs never write to one line (false sharing)."""
     ss = np.random.SeedSequence([int(seed)])
-    return ss.generate_state(runs, np.uint64).reshape(runs, 1)
+    out = np.zeros((runs, 8), np.uint64)
+    out[:, 0] = ss.generate_state(runs, np.uint64)
+    return out
 
 
 def weight_shape(env_name: str) -> tuple:
+    """The trainer's shape of a weight tensor, (A, B, C): (15, 15, 16) for Pendulum, (1, 15, 16)
+    for MountainCar (the last axis padded to 16)."""
     d = len(ENVS[env_name][1])
     return (RBF_PER_DIM,) * (d - 2) + (1,) * (3 - d) + (RBF_PER_DIM, PAD)
+
+
+def stored_shape(env_name: str) -> tuple:
+    """The loop's own layout of a weight tensor: (PAD, A' * PAD), W[c, a * PAD + b], with A
+    padded to A' = PAD (Pendulum: rows of 256 floats, a whole number of vectors) or 1
+    (MountainCar)."""
+    return (PAD, (PAD if weight_shape(env_name)[0] > 1 else 1) * PAD)
+
+
+def to_stored(w: np.ndarray) -> np.ndarray:
+    """(..., A, B, C) in the trainer's layout -> (..., PAD, A' * PAD), a and b padded."""
+    *lead, A, B, C = w.shape
+    A2 = PAD if A > 1 else 1
+    out = np.zeros(tuple(lead) + (C, A2, PAD), np.float32)
+    out[..., :A, :B] = np.moveaxis(w, -1, -3)
+    return out.reshape(tuple(lead) + (C, A2 * PAD))
+
+
+def from_stored(w: np.ndarray) -> np.ndarray:
+    """The inverse of to_stored: (..., PAD, A' * PAD) -> (..., A, 15, PAD)."""
+    *lead, C, R = w.shape
+    w = w.reshape(tuple(lead) + (C, R // PAD, PAD))
+    A = RBF_PER_DIM if R > PAD else 1
+    return np.ascontiguousarray(np.moveaxis(w, -3, -1)[..., :A, :RBF_PER_DIM, :])
 
 
 def run(env_name: str, estimator: str, runs: int = 30, epochs: int = 500, seed: int = 0,
@@ -544,17 +613,20 @@ def run(env_name: str, estimator: str, runs: int = 30, epochs: int = 500, seed: 
     low, high = np.asarray(low, np.float32), np.asarray(high, np.float32)
     if threads is not None:
         numba.set_num_threads(int(threads))
-    shape = weight_shape(env_name)
+    shape = stored_shape(env_name)
     theta = np.zeros((runs,) + shape, np.float32)
     eta = np.zeros((runs,) + shape, np.float32)
     out = {k: np.zeros((runs, epochs), np.float32)
            for k in ("returns", "eval_returns", "grad_variance")}
     rngs = seeds(seed, runs)
     t0, c0 = time.perf_counter(), time.process_time()
-    run_all(env, estimator == "mvd", epochs, length, low, high, rngs, theta, eta,
-            out["returns"], out["eval_returns"], out["grad_variance"])
+    # runs handed out one at a time (dynamic scheduling): a thread whose core is busy with
+    # something else, or whose runs end early (MountainCar's goal), does not hold the rest up
+    with numba.parallel_chunksize(1):
+        run_all(env, estimator == "mvd", epochs, length, low, high, rngs, theta, eta,
+                out["returns"], out["eval_returns"], out["grad_variance"])
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    return dict(out, theta=theta, eta=eta, wall_s=wall, cpu_s=cpu, compile_s=compile_s,
+    return dict(out, theta=from_stored(theta), eta=from_stored(eta), wall_s=wall, cpu_s=cpu, compile_s=compile_s,
                 wall_s_per_run_epoch=wall / (runs * epochs), threads=numba.get_num_threads(),
                 env=env_name, estimator=estimator, runs=runs, epochs=epochs, seed=seed)
 
@@ -570,7 +642,7 @@ def compile() -> float:
     t0 = time.perf_counter()
     low, high = np.asarray(ENVS["pendulum"][1], np.float32), np.asarray(ENVS["pendulum"][2],
                                                                          np.float32)
-    z = lambda: np.zeros((1,) + weight_shape("pendulum"), np.float32)  # noqa: E731
+    z = lambda: np.zeros((1,) + stored_shape("pendulum"), np.float32)  # noqa: E731
     o = lambda: np.zeros((1, 1), np.float32)  # noqa: E731
     run_all(0, True, 1, 1, low, high, seeds(0, 1), z(), z(), o(), o(), o())
     _COMPILED.append(time.perf_counter() - t0)

@@ -40,27 +40,27 @@ def _step_many(env, q, a):
 
 
 @numba.njit
-def _features_many(obs, low, high):
+def _features_many(obs, low, high, R):
     g = np.empty((obs.shape[0], 3, rn.PAD), np.float32)
+    h = np.empty((obs.shape[0], R), np.float32)
     for i in range(obs.shape[0]):
-        rn.features(obs[i], low, high, g[i])
-    return g
+        rn.features(obs[i], low, high, g[i], h[i])
+    return g, h
 
 
 @numba.njit
-def _values(w, coef, gu, gs):
-    """value, update_and_value and update_and_values3 on copies of w."""
+def _values(w, c_theta, c_eta, hu, gu2, hs, gs):
+    """value, add_outer and the two step passes (on copies of w) in the loop's layout."""
     plain = np.empty(3, np.float32)
     for j in range(3):
-        plain[j] = rn.value(w, gs[j])
-    w1 = w.copy()
-    one = rn.update_and_value(w1, coef, gu, gs[0])
-    w3 = w.copy()
-    three = np.empty(3, np.float32)
-    rn.update_and_values3(w3, coef, gu, gs, three)
+        plain[j] = rn.value(w, hs[j], gs[j, 2])
+    t3, e3, out3 = w.copy(), w.copy(), np.empty(4, np.float32)
+    rn.step_pass_mvd(t3, e3, c_theta, c_eta, hu, gu2, hs, gs, out3)
+    t1, e1, out1 = w.copy(), w.copy(), np.empty(4, np.float32)
+    rn.step_pass_sf(t1, e1, c_theta, c_eta, hu, gu2, hs[0], gs[0, 2], out1)
     w0 = w.copy()
-    rn.add_outer(w0, coef, gu)
-    return plain, one, w1, three, w3, w0, rn.kernel(gs[0], gs[1])
+    rn.add_outer(w0, c_eta, hu, gu2)
+    return plain, out3, t3, e3, out1, t1, e1, w0, rn.kernel(gs[0], gs[1])
 
 
 def _states(name, n, rng):
@@ -92,45 +92,81 @@ def test_env_step_matches_envs(name):
 
 @pytest.mark.parametrize("name", ["pendulum", "mountaincar"])
 def test_features_match_rbf_factors(name):
-    """The factors are jaxmvd.features.RBF's (padded to 16); MountainCar's leading axis is [1]."""
+    """The factors are jaxmvd.features.RBF's (padded to 16); MountainCar's leading axis is [1];
+    the pair products are the first two factors' outer product in the loop's layout."""
     _, low, high, _ = rn.ENVS[name]
     low, high = np.asarray(low, np.float32), np.asarray(high, np.float32)
     rng = np.random.default_rng(1)
     obs = rng.uniform(low, high, (50, len(low))).astype(np.float32)
-    got = _features_many(obs, low, high)
+    obs[:3] = [low, high, (low + high) / 2]       # the box's corners and middle
+    R = rn.stored_shape(name)[1]
+    got, h = _features_many(obs, low, high, R)
     rbf = RBF(low, high, rn.RBF_PER_DIM, rn.RBF_WIDTH, lane=8)
     want = np.asarray(rbf.factors(jnp.asarray(obs)))
     np.testing.assert_allclose(got[:, 3 - len(low):], want, rtol=2e-5, atol=1e-7)
     if len(low) == 2:
         np.testing.assert_array_equal(got[:, 0], np.eye(1, rn.PAD)[[0] * 50])
+    pairs = np.einsum("na,nb->nab", got[:, 0, :R // rn.PAD], got[:, 1]).reshape(50, R)
+    np.testing.assert_allclose(h, pairs, rtol=1e-6, atol=0)
     assert np.float32(rn._KAPPA) == np.float32(rbf.kappa)
 
 
 @pytest.mark.parametrize("name", ["pendulum", "mountaincar"])
 def test_values_and_fused_updates_match_rbf(name):
-    """value, the fused update-and-value passes, the rank-one update and the kernel against
-    RBF.dot, RBF.outer and RBF.kernel."""
+    """value, the step passes (both tensors' rank-one updates and the values under them in one
+    pass), the rank-one update and the kernel against RBF.dot, RBF.outer and RBF.kernel, with
+    the weights converted to and from the loop's layout."""
     _, low, high, _ = rn.ENVS[name]
     low, high = np.asarray(low, np.float32), np.asarray(high, np.float32)
     rng = np.random.default_rng(2)
     obs = rng.uniform(low, high, (4, len(low))).astype(np.float32)
-    g = _features_many(obs, low, high)
+    g, h = _features_many(obs, low, high, rn.stored_shape(name)[1])
     rbf = RBF(low, high, rn.RBF_PER_DIM, rn.RBF_WIDTH, lane=8)
     w = rng.normal(size=rbf.shape).astype(np.float32)
     w = np.where(np.arange(rbf.padded) < rbf.per_dim, w, 0).astype(np.float32)
-    coef = np.float32(0.7)
-    plain, one, w1, three, w3, w0, k = _values(w.reshape(rn.weight_shape(name)), coef, g[3],
-                                               g[:3])
+    ws = rn.to_stored(w.reshape(rn.weight_shape(name)))
+    assert ws.shape == rn.stored_shape(name)
+    np.testing.assert_array_equal(rn.from_stored(ws).reshape(rbf.shape), w)
+    c_theta, c_eta = np.float32(0.7), np.float32(-1.3)
+    plain, out3, t3, e3, out1, t1, e1, w0, k = _values(ws, c_theta, c_eta, h[3], g[3, 2],
+                                                       h[:3], g[:3])
     jg = jnp.asarray(g[:, 3 - len(low):])
     want = np.asarray([rbf.dot(jnp.asarray(w), jg[j]) for j in range(3)])
-    updated = w + coef * np.asarray(rbf.outer(jg[3]))
-    want_up = np.asarray([rbf.dot(jnp.asarray(updated), jg[j]) for j in range(3)])
+    up_t = w + c_theta * np.asarray(rbf.outer(jg[3]))
+    up_e = w + c_eta * np.asarray(rbf.outer(jg[3]))
+    want_t = float(rbf.dot(jnp.asarray(up_t), jg[0]))
+    want_e = np.asarray([rbf.dot(jnp.asarray(up_e), jg[j]) for j in range(3)])
     np.testing.assert_allclose(plain, want, rtol=1e-4, atol=1e-4)
-    np.testing.assert_allclose(three, want_up, rtol=1e-4, atol=1e-4)
-    np.testing.assert_allclose(one, want_up[0], rtol=1e-4, atol=1e-4)
-    for got in (w1, w3, w0):
-        np.testing.assert_allclose(got.reshape(rbf.shape), updated, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(out3, [want_t, *want_e], rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(out1[:2], [want_t, want_e[0]], rtol=1e-4, atol=1e-4)
+    back = lambda x: rn.from_stored(x).reshape(rbf.shape)  # noqa: E731
+    for got_t, got_e in ((t3, e3), (t1, e1)):
+        np.testing.assert_allclose(back(got_t), up_t, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(back(got_e), up_e, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(back(w0), up_e, rtol=1e-5, atol=1e-6)
+    # the padding stays zero (the loop's weights beyond the 15 x 15 x 15 box)
+    for x in (t3, e3, t1, e1, w0):
+        assert np.all(rn.to_stored(rn.from_stored(x)) == x)
     np.testing.assert_allclose(k, float(rbf.kernel(jg[0], jg[1])), rtol=1e-4, atol=1e-7)
+
+
+def test_exp_neg_matches_numpy():
+    """The vectorisable exp of the RBF factors: within 2 ulp of float64's exp on [-87, 0], 0
+    below (where float32's exp is a denormal, flushed)."""
+    x = np.concatenate([-np.geomspace(1e-8, 87.0, 20000), [0.0, -87.2, -88.0, -200.0, -1e30]])
+    got = _exp_many(x.astype(np.float32))
+    want = np.exp(x.astype(np.float32).astype(np.float64))
+    ok = x > -87.0
+    np.testing.assert_allclose(got[ok], want[ok], rtol=2.5e-7, atol=0)
+    assert np.all(got[x < -87.3] == 0) and got[-5] == 1
+
+
+@numba.njit
+def _exp_many(x):
+    out = np.empty_like(x)
+    for i in range(x.shape[0]):
+        out[i] = rn._exp_neg(x[i])
+    return out
 
 
 def test_results_do_not_depend_on_threads():
