@@ -7,7 +7,6 @@ one seed). Diverged runs (any NaN or inf) are left out and counted, never averag
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats as _scipy_stats
 
 
 def t_ci95(samples: np.ndarray, axis: int = 0):
@@ -15,6 +14,8 @@ def t_ci95(samples: np.ndarray, axis: int = 0):
 
     The half-width is NaN where fewer than two finite samples remain.
     """
+    from scipy import stats as _scipy_stats  # here, not at import: `import jaxmvd` 0.2 s faster
+
     x = np.asarray(samples, np.float64)
     n = np.sum(np.isfinite(x), axis=axis)
     with np.errstate(invalid="ignore", divide="ignore"), _quiet():

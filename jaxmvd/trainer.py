@@ -647,7 +647,13 @@ class _Run:
 # ----------------------------------------------------------------------------------------------
 def run_keys(key, num_seeds: int, num_repeats: int):
     """The key of run (seed, repeat) is fold_in(fold_in(key, seed), repeat), flattened."""
-    root = _root_key(key)
+    return _run_keys(_root_key(key), num_seeds, num_repeats)
+
+
+@functools.partial(jax.jit, static_argnums=(1, 2))
+def _run_keys(root, num_seeds: int, num_repeats: int):
+    # One jitted program: run op by op, the same keys took a dozen small compiles (about 0.5 s
+    # of a fresh process's first train call; the keys are the same bits either way).
     per_seed = jax.vmap(lambda s: jax.random.fold_in(root, s))(jnp.arange(num_seeds))
     keys = jax.vmap(lambda k: jax.vmap(lambda r: jax.random.fold_in(k, r))(
         jnp.arange(num_repeats)))(per_seed)
