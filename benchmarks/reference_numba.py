@@ -16,7 +16,8 @@ Each epoch does what an epoch of `train` does:
 The weights are the trainer's factorised RBF tensors: phi(s) = kappa g_1 (x) g_2 (x) g_3 (see
 `jaxmvd/features.py`), a (15, 15, 16) float32 tensor for Pendulum (the last axis padded to 16
 with zero factors) and (1, 15, 16) for MountainCar (its leading factor is [1]), stored
-transposed as W[c, a * 16 + b] (16 rows of 256 floats for Pendulum, 16 of 16 for MountainCar,
+transposed as W[c, b * A' + a] (16 rows of 256 floats for Pendulum, A' = 16; 16 of 16 for
+MountainCar, A' = 1;
 zero-padded), so that each value is per row one contiguous dot product and each rank-one update
 one contiguous axpy. Every value is a factorised contraction, never a dense phi. Each step's
 rank-one updates theta += c phi(s_t), eta += c' phi(s_t) are applied lazily: they are held as
@@ -224,8 +225,8 @@ def env_obs(env, q0, q1, obs):
 # ----------------------------------------------------------------------------------------------
 # A state x is held as its three factors g (3, PAD), g_k(x_k) = exp(-(z_k - centre)^2 / (2 0.1^2))
 # on the tensor's axes (zero beyond 15; MountainCar's leading factor is [1, 0, ...]), and the
-# products of its first two, h[a * PAD + b] = g[0, a] g[1, b] (A * PAD floats, A = 15 or 1).
-# The weights are stored transposed from the trainer's (A, B, C) tensor, as W[c, a * PAD + b]
+# products of its first two, h[b * A' + a] = g[0, a] g[1, b] (A' * PAD floats, A' = 16 or 1).
+# The weights are stored transposed from the trainer's (A, B, C) tensor, as W[c, b * A' + a]
 # (PAD rows, row c = 15 always zero): then every value is, per row c, one contiguous dot product
 # of A * PAD floats, and every rank-one update one contiguous axpy, with the vector accumulators
 # in registers (LLVM vectorises the row loops; fastmath's reassoc lets it split the sums).
@@ -288,11 +289,16 @@ def features(obs, low, high, g, h):
 
 @njit(cache=True, inline="always")
 def pairs(g, A, h):
-    """h[a * PAD + b] = g[0, a] g[1, b] for a < A."""
-    for a in range(A):
-        ga = g[0, a]
-        for b in range(PAD):
-            h[a * PAD + b] = ga * g[1, b]
+    """h[b * A + a] = g[0, a] g[1, b] for a < A: a row of A products per b (written so that
+    the loop over a vectorises: g[1, b] is read before the row's stores; with the loop over b
+    inside, LLVM could not prove the stores leave g alone and kept it scalar: 84 against 48 ns
+    for Pendulum's 256 products in a micro-benchmark at load 2.5)."""
+    g0 = g[0]
+    for b in range(PAD):
+        gb = g[1, b]
+        hb = h[b * A:(b + 1) * A]
+        for a in range(A):
+            hb[a] = g0[a] * gb
 
 
 @njit(cache=True, inline="always")
@@ -570,7 +576,7 @@ def weight_shape(env_name: str) -> tuple:
 
 
 def stored_shape(env_name: str) -> tuple:
-    """The loop's own layout of a weight tensor: (PAD, A' * PAD), W[c, a * PAD + b], with A
+    """The loop's own layout of a weight tensor: (PAD, PAD * A'), W[c, b * A' + a], with A
     padded to A' = PAD (Pendulum: rows of 256 floats, a whole number of vectors) or 1
     (MountainCar)."""
     return (PAD, (PAD if weight_shape(env_name)[0] > 1 else 1) * PAD)
@@ -580,17 +586,17 @@ def to_stored(w: np.ndarray) -> np.ndarray:
     """(..., A, B, C) in the trainer's layout -> (..., PAD, A' * PAD), a and b padded."""
     *lead, A, B, C = w.shape
     A2 = PAD if A > 1 else 1
-    out = np.zeros(tuple(lead) + (C, A2, PAD), np.float32)
-    out[..., :A, :B] = np.moveaxis(w, -1, -3)
-    return out.reshape(tuple(lead) + (C, A2 * PAD))
+    out = np.zeros(tuple(lead) + (C, PAD, A2), np.float32)
+    out[..., :B, :A] = np.swapaxes(w, -1, -3)
+    return out.reshape(tuple(lead) + (C, PAD * A2))
 
 
 def from_stored(w: np.ndarray) -> np.ndarray:
     """The inverse of to_stored: (..., PAD, A' * PAD) -> (..., A, 15, PAD)."""
     *lead, C, R = w.shape
-    w = w.reshape(tuple(lead) + (C, R // PAD, PAD))
+    w = w.reshape(tuple(lead) + (C, PAD, R // PAD))
     A = RBF_PER_DIM if R > PAD else 1
-    return np.ascontiguousarray(np.moveaxis(w, -3, -1)[..., :A, :RBF_PER_DIM, :])
+    return np.ascontiguousarray(np.swapaxes(w, -1, -3)[..., :A, :RBF_PER_DIM, :])
 
 
 def run(env_name: str, estimator: str, runs: int = 30, epochs: int = 500, seed: int = 0,

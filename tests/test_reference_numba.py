@@ -106,7 +106,7 @@ def test_features_match_rbf_factors(name):
     np.testing.assert_allclose(got[:, 3 - len(low):], want, rtol=2e-5, atol=1e-7)
     if len(low) == 2:
         np.testing.assert_array_equal(got[:, 0], np.eye(1, rn.PAD)[[0] * 50])
-    pairs = np.einsum("na,nb->nab", got[:, 0, :R // rn.PAD], got[:, 1]).reshape(50, R)
+    pairs = np.einsum("na,nb->nba", got[:, 0, :R // rn.PAD], got[:, 1]).reshape(50, R)
     np.testing.assert_allclose(h, pairs, rtol=1e-6, atol=0)
     assert np.float32(rn._KAPPA) == np.float32(rbf.kappa)
 
