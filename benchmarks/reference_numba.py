@@ -16,10 +16,9 @@ Each epoch does what an epoch of `train` does:
 The weights are the trainer's factorised RBF tensors: phi(s) = kappa g_1 (x) g_2 (x) g_3 (see
 `jaxmvd/features.py`), a (15, 15, 16) float32 tensor for Pendulum (the last axis padded to 16
 with zero factors) and (1, 15, 16) for MountainCar (its leading factor is [1]), stored
-transposed as W[c, b * A' + a] (16 rows of 256 floats for Pendulum, A' = 16; 16 of 16 for
-MountainCar, A' = 1;
-zero-padded), so that each value is per row one contiguous dot product and each rank-one update
-one contiguous axpy. Every value is a factorised contraction, never a dense phi. Each step's
+transposed as W[c, b * A' + a] (zero-padded: 16 rows of 256 floats for Pendulum, A' = 16;
+16 rows of 16 for MountainCar, A' = 1), so that each value is per row one contiguous dot product
+and each rank-one update one contiguous axpy. Every value is a factorised contraction, never a dense phi. Each step's
 rank-one updates theta += c phi(s_t), eta += c' phi(s_t) are applied lazily: they are held as
 (c, factors of s_t) and written inside the next step's single pass over both tensors, the same
 pass that computes that step's contractions (theta . phi(s'), and V(s'), V(s'+), V(s'-) under
@@ -27,7 +26,7 @@ MVD), so each entry of each tensor is read and written once per step, in a regis
 between. The values the step needs under the just-updated weights come in closed form from the
 kernel phi(s_t) . phi(s'), as in the trainer.
 
-What makes it fast (each measured, benchmarks/results/cpu_time.md and README's speed section):
+What makes it fast (each measured: README's speed section, "1. The Numba loop, made careful"):
 - no allocation inside an episode: every buffer is allocated once per run;
 - one pass over both tensors per step (not one per tensor), rows of a whole number of vectors;
 - the RBF factors' exps vectorised: `_exp_neg` is a polynomial exp (Cephes' expf) that LLVM
