@@ -53,6 +53,7 @@ def welch(a: np.ndarray, b: np.ndarray) -> dict:
     diff = float(a.mean() - b.mean()) if a.size and b.size else float("nan")
     p = float("nan")
     if min(a.size, b.size) >= 2:
+        from scipy import stats as _scipy_stats
         p = float(_scipy_stats.ttest_ind(a, b, equal_var=False).pvalue)
     return dict(diff=diff, p=p)
 
