@@ -73,7 +73,7 @@ FIELD_HELP = {
                        "--actor-lr",
     "critic_optimizer": "optax optimiser of the critic, scaled by --critic-lr",
     "algorithm": "'ac', the paper's one-sample online actor-critic (an epoch is an episode), "
-                 "or 'a2c', the batched advantage actor-critic (jaxmvd.a2c; --preset a2c "
+                 "or 'a2c', the batched advantage actor-critic (jaxmvd.algorithms.a2c; --preset a2c "
                  "gives its usual settings)",
     "num_envs": "a2c: envs stepped side by side in each run",
     "rollout_length": "a2c: steps of each env per update",
@@ -85,7 +85,7 @@ FIELD_HELP = {
 # str fields with a fixed set of values: the flag offers exactly these
 CHOICES = {"sigma_schedule": SIGMA_SCHEDULES, "mvd_branch_state": BRANCH_STATES,
            "probe": PROBES, "algorithm": ALGORITHMS}
-# the general path's fields (`jaxmvd.general`): str choices, and the MLP's layer sizes
+# the general path's fields (`jaxmvd.algorithms.ac_general`): str choices, and the MLP's layer sizes
 GENERAL_CHOICES = {"policy": PARAMETRISATIONS, "critic": PARAMETRISATIONS,
                    "activation": ACTIVATIONS, "actor_optimizer": OPTIMIZERS,
                    "critic_optimizer": OPTIMIZERS}

@@ -23,12 +23,12 @@ SIGMA_SCHEDULES = ("std", "variance", "learn")
 BRANCH_STATES = ("current", "next")
 PROBES = ("frozen", "mixed")
 # Parametrisations of the policy's mean and the critic (`jaxmvd.parametrisations`), and optax
-# optimisers (`jaxmvd.general`).
+# optimisers (`jaxmvd.algorithms.ac_general`).
 PARAMETRISATIONS = ("rbf", "linear", "mlp")
 ACTIVATIONS = ("tanh", "relu")
 OPTIMIZERS = ("sgd", "adam", "rmsprop")
 # The learning algorithms: the paper's one-sample online actor-critic (`jaxmvd.trainer`,
-# `jaxmvd.general`) and the batched advantage actor-critic (`jaxmvd.a2c`).
+# `jaxmvd.algorithms.ac_general`) and the batched advantage actor-critic (`jaxmvd.algorithms.a2c`).
 ALGORITHMS = ("ac", "a2c")
 # Fields that only algorithm "a2c" reads (an "ac" config must leave them at their defaults).
 A2C_FIELDS = ("num_envs", "rollout_length", "gae_lambda", "normalize_advantage",
@@ -87,7 +87,7 @@ class Config:
       (`jaxmvd.parametrisations`): "rbf" (the paper's, linear in the RBF grid), "linear"
       (weights on the raw observation plus a bias) or "mlp" (`hidden` layer sizes, a tuple,
       `activation` "tanh" or "relu"). Anything but rbf with sgd for both, or an env with more
-      than one action, trains on the general path (`jaxmvd.general`); rbf + sgd with one
+      than one action, trains on the general path (`jaxmvd.algorithms.ac_general`); rbf + sgd with one
       action on the factorised fast path, the same updates.
     actor_optimizer, critic_optimizer: "sgd" (the paper's updates), "adam" or "rmsprop"
       (optax's, without their learning rate: actor_lr and critic_lr scale them and stay
@@ -95,7 +95,7 @@ class Config:
       (optax.clip_by_global_norm). A learned sigma's log sigma steps with the actor's
       optimiser at sigma_lr.
     algorithm: "ac", the paper's one-sample online actor-critic (an epoch is one training
-      episode), or "a2c", the batched advantage actor-critic of `jaxmvd.a2c` (an epoch is
+      episode), or "a2c", the batched advantage actor-critic of `jaxmvd.algorithms.a2c` (an epoch is
       ceil(L / rollout_length) updates, L the episode length). The following fields are a2c's
       only (an "ac" config must leave them at their defaults):
     num_envs: the envs each run steps side by side (a2c).
@@ -208,7 +208,7 @@ class Config:
 
     @classmethod
     def a2c(cls, env: str = "pendulum", estimator: str = "mvd", **overrides) -> "Config":
-        """A batched advantage actor-critic (`jaxmvd.a2c`) as today's practice runs it: 16 envs
+        """A batched advantage actor-critic (`jaxmvd.algorithms.a2c`) as today's practice runs it: 16 envs
         x 8 steps per update, GAE(0.95) targets, normalised advantages, tanh MLPs (64, 64) for
         policy mean and critic, Adam (actor 3e-4, critic 1e-3), V(s') bootstrapped at the time
         limit, sigma annealed 0.5 -> 0.1, 10 seeds x 1 repeat x 100 epochs. Untuned defaults:

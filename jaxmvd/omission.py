@@ -3,7 +3,7 @@
     python -m jaxmvd.omission                        # writes docs/omission/ (--out DIR to choose)
     python -m jaxmvd.omission --tasks lqr --seeds 3 --budget-scale 0.1 --out /tmp/o   # quick
 
-The batched advantage actor-critic (`Config.a2c`, `jaxmvd.a2c`) with SF or MVD, on Pendulum-v1,
+The batched advantage actor-critic (`Config.a2c`, `jaxmvd.algorithms.a2c`) with SF or MVD, on Pendulum-v1,
 MountainCarContinuous-v0, gymnax's Reacher-misc (2 actions; needs the `envs` extra) and the 4-D
 LQR (2 actions, linear policy, exact gradient). From a tuned baseline ("full": 16 envs x 8 steps,
 GAE(0.95), normalised advantages, SF's baseline V(s), MVD's common-random-number coupling, sigma
@@ -18,7 +18,7 @@ annealed 0.5 -> 0.1), each technique is removed in turn, then all of them at onc
     all off           every applicable one of the above
 
 Every cell of a task has the same budget of env steps per run, the branches' steps included
-(`jaxmvd.a2c.epochs_for_budget`: MVD, which steps 1 + 2D envs per step, gets 1/(1 + 2D) of SF's
+(`jaxmvd.algorithms.a2c.epochs_for_budget`: MVD, which steps 1 + 2D envs per step, gets 1/(1 + 2D) of SF's
 updates). The actor's step size of each estimator and task is chosen by a pilot on the full
 baseline (`--pilot-lrs`, PILOT_SEEDS seeds from root key seed + PILOT_KEY; best final return),
 then kept for its ablations. The final return of a run is the mean training return over the
@@ -162,7 +162,7 @@ def ablated(cfg: Config, ablation: str, estimator: str):
 
 
 def with_budget(cfg: Config, env, budget: int) -> Config:
-    from jaxmvd.a2c import epochs_for_budget
+    from jaxmvd.algorithms.a2c import epochs_for_budget
     return cfg.replace(epochs=epochs_for_budget(cfg, env, budget))
 
 

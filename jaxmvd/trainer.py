@@ -1,30 +1,24 @@
-"""On-policy actor-critic with SF or MVD actor gradients: the paper's Algorithms 1 and 2.
+"""`train(cfg, key)`: the executor that runs every seed and repeat of an experiment as one jitted
+computation, and the `Result` it returns.
 
-Policy pi(a|s) = N(mu = theta . phi(s), sigma^2), critic V(s) = eta . phi(s), phi the RBF
-features (`jaxmvd.features`). `train(cfg, key)` is one jitted computation: every run (seed x
-repeat) is a `vmap` lane and the lanes are sharded over the devices, each device's share in
-groups of at most GROUP_LANES lanes (and, in a sweep, of one point's share of a device) one after
-the other (a `lax.map`), so that a group's weights stay in the CPU's cache; epochs are a
-`lax.scan`;
-an episode is a `lax.while_loop` over blocks of BLOCK steps (a `lax.scan` each), which stops
-once every lane's episode has terminated; the executed action and the MVD's branch actions (+
-and - for the mean, and M and N for a learned std) are one vmapped `env.step` from the same state
-(with mvd_branch_state "next", the authors' code, the branches are a second one from the
-executed step's next state).
-
-With sigma_schedule="learn" sigma is a parameter of each run (log sigma, carried between epochs);
-each step updates the critic, the actor's mean and log sigma from the same sample and the same
-Q-hat (see `_Run.step`). A switch of estimator (`Config.switch_estimator`) runs as phases of the
+The learning algorithms are per-run programs in `jaxmvd/algorithms/` (`make_runner` picks one):
+the paper's actor-critic, Algorithms 1 and 2 (`algorithm="ac"`: the factorised fast path
+`algorithms/ac.py` and its general form `algorithms/ac_general.py`), and the batched advantage
+actor-critic (`algorithm="a2c"`, `algorithms/a2c.py`). A runner's interface to this module:
+`initial_carry`, `grouped_chunk` (epochs for a group of lanes; each lane one run), `weights`,
+`feature_count`, its env spec (`low`, `high`, `length`) and, for a2c, `env_steps_per_epoch`.
+Every run (seed x repeat) is a `vmap` lane, and the lanes are sharded over the devices, each
+device's share in groups of at most GROUP_LANES lanes (and, in a sweep, of one point's share of a
+device) one after the other (a `lax.map`), so that a group's weights stay in the CPU's cache;
+epochs are a `lax.scan`. A switch of estimator (`Config.switch_estimator`) runs as phases of the
 chunk loop in `train`, each phase compiled with its own estimator (`_chunks`).
 
-The trainer sees the environment only through brax's `Env` interface (`reset`, `step`,
-`action_size`) plus what the env says of itself: `observation_low` / `observation_high` (the RBF
-scaling) and `max_episode_steps` (the default episode length); `reset_to` is not needed, since a
-brax `State` is a value and stepping it twice is branching.
-
-Parametrisations other than rbf, optax optimisers other than sgd and envs with several actions
-train on the general path (`jaxmvd.general.GeneralRun`, `make_runner` picks it), a second
-per-run program for the same executor; this module's `_Run` is its factorised fast special case.
+This module also holds what the algorithms share: the set-up checks that run before anything
+compiles (`check`, `_env_spec`), sigma's schedule (`_sigma`), the divergence test
+(`within_bound`). The algorithms see the environment only through brax's `Env` interface
+(`reset`, `step`, `action_size`) plus what the env says of itself: `observation_low` /
+`observation_high` (the RBF scaling) and `max_episode_steps` (the default episode length);
+`reset_to` is not needed, since a brax `State` is a value and stepping it twice is branching.
 
 `train` and `jaxmvd.sweep` run through one executor, `_execute`: lanes (runs, and for a sweep
 points x runs with one Config leaf value per lane), placed on the devices by `_place_inputs`,
@@ -48,19 +42,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
-from jaxmvd import diagnostics, distributed
-from jaxmvd import estimators as est
-from jaxmvd.buffered import BufferedWeights
+from jaxmvd import distributed
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
-from jaxmvd.features import RBF
 from jaxmvd.stats import per_unit, t_ci95
 
-# The weight tensors' last axis is zero-padded to a multiple of LANE floats (see features.py).
-LANE = 8
-# Steps whose rank-one updates are buffered before they are written into the weights.
-BLOCK = 8
-# Index of the actor's (theta) and the critic's (eta) weights in the BufferedWeights.
-ACTOR, CRITIC = 0, 1
 # A run has diverged once its return or any of its parameters is NaN, inf, or larger in magnitude
 # than this (MountainCar SF at actor_lr 1e-3 reaches returns near -1e31 while staying finite).
 DIVERGENCE_BOUND = 1e12
@@ -108,12 +93,12 @@ class Result:
     on the fast path (where grad_snr is the norm ratio `diagnostics.snr_norm` over the D
     coordinates and unbiased_grad_variance their sum).
     Gradient truth (the general path's "linear" policy on an env with `exact_gradient`, e.g. the
-    LQRs; None elsewhere; `jaxmvd.general`): per epoch, grad_cosine and grad_rel_error of the
+    LQRs; None elsewhere; `jaxmvd.algorithms.ac_general`): per epoch, grad_cosine and grad_rel_error of the
     training episode's summed actor ascent direction against the true (dJ/dK, dJ/db) at the
     epoch's starting parameters and sigma; probe_cosine and probe_rel_error of the mean of
     grad_variance_samples whole-episode directions with nothing updated, grad_snr_norm their
     ||mean|| / sqrt(tr Cov). With algorithm "a2c" only grad_cosine is given: the cosine of the
-    epoch's first update direction (`jaxmvd.a2c`).
+    epoch's first update direction (`jaxmvd.algorithms.a2c`).
     env_steps: algorithm "a2c": the env steps of training up to the end of each epoch, branch
     steps included (seed, repeat, epoch; float64, exact); None for "ac".
     diverged_epoch: (seed, repeat) -> first epoch with a NaN, an inf or a value beyond
@@ -212,8 +197,9 @@ class WeightMemoryError(ValueError):
 
 
 def uses_general_path(cfg: Config, env) -> bool:
-    """The general path (`jaxmvd.general`) for parametrisations other than rbf, optimisers other
-    than sgd, or more than one action; else the factorised fast path (`_Run`)."""
+    """The general path (`jaxmvd.algorithms.ac_general`) for parametrisations other than rbf,
+    optimisers other than sgd, more than one action, or algorithm a2c; else the factorised fast
+    path (`jaxmvd.algorithms.ac._Run`)."""
     return cfg.general or int(env.action_size) != 1
 
 
@@ -294,7 +280,7 @@ def _general_spec(env, cfg: Config, max_weight_bytes: int = MAX_WEIGHT_BYTES):
 def _general_floats(cfg: Config, env) -> int:
     """The floats of one run's parameters and optimiser states on the general path."""
     from jaxmvd import parametrisations
-    from jaxmvd.general import STATE_PER_PARAM
+    from jaxmvd.algorithms.ac_general import STATE_PER_PARAM
     obs_dim, action_dim = int(env.observation_size), int(env.action_size)
     return sum(parametrisations.num_params(name, cfg, obs_dim, out) * (1 + STATE_PER_PARAM[opt])
                for name, out, opt in ((cfg.policy, action_dim, cfg.actor_optimizer),
@@ -310,16 +296,10 @@ def weight_bytes(cfg: Config, env) -> int:
     return 2 * 4 * cfg.rbf_per_dim ** len(np.asarray(base.observation_low)) * cfg.num_runs
 
 
-def make_runner(cfg: Config, env) -> "_Run":
-    """The per-run program for cfg on env: the fast path `_Run`, or `jaxmvd.general.GeneralRun`
-    (algorithm "ac"), or `jaxmvd.a2c.A2CRun` (algorithm "a2c")."""
-    if cfg.algorithm == "a2c":
-        from jaxmvd.a2c import A2CRun
-        return A2CRun(cfg, env, _env_spec(env, cfg))
-    if uses_general_path(cfg, env):
-        from jaxmvd.general import GeneralRun
-        return GeneralRun(cfg, env, _env_spec(env, cfg))
-    return _Run(cfg, env)
+def make_runner(cfg: Config, env):
+    """The per-run program for cfg on env (`jaxmvd.algorithms.make_runner`)."""
+    from jaxmvd import algorithms
+    return algorithms.make_runner(cfg, env)
 
 
 def check(cfg: Config, env=None, max_weight_bytes: int = MAX_WEIGHT_BYTES):
@@ -352,20 +332,6 @@ def _sigma(cfg: Config, epoch):
     return jnp.sqrt(cfg.sigma_init**2 + (cfg.sigma_final**2 - cfg.sigma_init**2) * frac)
 
 
-def _step_size(lr, signal, phi_norm, max_grad_norm):
-    """The coefficient c of the SGD ascent step w <- w + c phi(s) for the gradient signal phi(s).
-
-    Every update here is rank one, so optax's `clip_by_global_norm(max_grad_norm)` followed by
-    `sgd(lr)` reduces to this closed form: the gradient's norm is |signal| ||phi(s)||, and
-    ||phi(s)|| comes from the factors (a test checks it against optax on the dense gradient).
-    """
-    if max_grad_norm is None:
-        return lr * signal
-    norm = jnp.abs(signal) * phi_norm
-    return lr * jnp.where(norm < max_grad_norm, signal,
-                          signal * max_grad_norm / jnp.maximum(norm, 1e-30))
-
-
 def _root_key(key):
     """A typed key from a typed key, a legacy PRNGKey (uint32, shape (2,)) or an int seed."""
     if isinstance(key, (int, np.integer)) and not isinstance(key, bool):
@@ -378,293 +344,6 @@ def _root_key(key):
         return jax.random.wrap_key_data(jnp.asarray(arr))
     raise ValueError(f"key={key!r} must be a jax.random.key(seed), a jax.random.PRNGKey(seed) "
                      "or an int seed")
-
-
-# ----------------------------------------------------------------------------------------------
-# One run: Algorithms 1 and 2
-# ----------------------------------------------------------------------------------------------
-class _Run:
-    """The per-run computation, closed over the static set-up (env, features, sizes)."""
-
-    def __init__(self, cfg: Config, env):
-        self.env = env
-        self.low, self.high, self.length = _env_spec(env, cfg)
-
-    def rbf(self, cfg):
-        return RBF(self.low, self.high, cfg.rbf_per_dim, cfg.rbf_width, lane=LANE)
-
-    def continuation(self, cfg, done, t):
-        """1 where V(s') bootstraps: 0 at a true termination, and at the time limit unless
-        bootstrap_on_truncation."""
-        keep = 1.0 - done
-        if not cfg.bootstrap_on_truncation:
-            keep = keep * (t < self.length - 1)
-        return keep
-
-    def branch_continuation(self, cfg, done, t):
-        """The continuation of a branch's V(s'+-). From s_t (mvd_branch_state "current") it is
-        the executed step's. From s_{t+1} ("next", the authors' code) a branch bootstraps unless
-        its own step terminates: the code's branch envs are fresh copies that never report the
-        time limit (measured without effect beside noise, REFERENCE.md)."""
-        if cfg.mvd_branch_state == "next":
-            return 1.0 - done
-        return self.continuation(cfg, done, t)
-
-    def actor_scale(self, cfg, sigma):
-        """1, or 1/c for MVD when mvd_constant=False (the authors' code omits c)."""
-        constant = est.get(cfg.estimator).constant
-        if constant is not None and not cfg.mvd_constant:
-            return 1.0 / constant(sigma)
-        return 1.0
-
-    def q_hat(self, cfg, rbf, value, state, t, continuation=None):
-        """a -> Q(s_t, a) = r + gamma V(s'): one env step from `state` plus bootstrap, where
-        value(g') = V(s') for the RBF factors g' of s' (continuation: default the executed
-        step's, `self.continuation`)."""
-        keep = continuation or self.continuation
-
-        def q(a):
-            nxt = self.env.step(state, jnp.reshape(a, (1,)))
-            v_next = value(rbf.factors(nxt.obs))
-            return nxt.reward + cfg.gamma * keep(cfg, nxt.done, t) * v_next
-        return q
-
-    def step(self, cfg, rbf, sigma, carry, xs):
-        """One time step of Algorithm 1 (sf*) or Algorithm 2 (mvd*), or the pathwise variant.
-
-        Carried: theta and eta as one `BufferedWeights` w (the step's rank-one updates go into
-        buffer slot `slot`), the State s_t, its RBF factors g, mu = theta . phi(s_t),
-        v = V_eta(s_t) and sigma. The executed action and the MVD's branch actions are one
-        vmapped env.step from s_t. One kernel matrix, phi(x) . phi(s') for x the buffered states
-        and s_t and s' the next states, serves every value this step needs: a value under the
-        updated weights is the old value plus c phi(s_t) . phi(s').
-
-        Learned sigma (sigma_schedule="learn"): after the critic and the actor's mean, the same
-        step ascends log sigma with the same estimator, at the same a_t, mu(s_t) and sigma, from
-        the same Q-hat (the MVD's M and N branches valued like its + and - ones, so critic_first
-        applies to them too): d/dlog sigma = sigma d/dsigma, clipped, then sigma >= sigma_final.
-        The new sigma acts from the next step on.
-        """
-        w, state, g, mu, v, sigma, alive, ret = carry
-        t, slot, eps, noise, std_noise = xs     # the step's random numbers, drawn up front
-        alive = alive * (t < self.length)       # steps that pad the last block do nothing
-        e, learn = est.get(cfg.estimator), _learns_sigma(cfg)
-        phi_norm = rbf.norm(g)                  # grad_theta g(s_t) = grad_eta V(s_t) = phi(s_t)
-
-        # Sample action a_t from pi; for MVD also compute a+, a- with a common random number
-        # (and, for a learned sigma, a_M = mu + sigma M, a_N = mu + sigma N).
-        a = est.gaussian_action(mu, sigma, eps)
-        mean_branches, std_branches = e.branch_actions(mu, sigma, a, noise, std_noise)
-        branches = [b for b in (mean_branches, std_branches) if b is not None]
-        actions = jnp.concatenate([a[None], *branches])
-        from_next = cfg.mvd_branch_state == "next"  # static: the authors' code, not Algorithm 2
-        if branches and from_next:
-            # mvd_branch_state "next": a_t from s_t, then the branches (still mu(s_t) +- sigma W,
-            # and mu(s_t) + sigma M, N) from s_{t+1}: a second vmapped env.step.
-            executed = self.env.step(state, actions[:1])
-            stepped = jax.vmap(self.env.step, in_axes=(None, 0))(executed, actions[1:, None])
-            nxt = jax.tree.map(lambda x, y: jnp.concatenate([x[None], y]), executed, stepped)
-        else:
-            # Execute them in env from s_t: observe s_{t+1}, r_{t+1} (and the branches' s', r).
-            nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions[:, None])
-        g_next = rbf.factors(nxt.obs)
-        # The buffered states and, in the last row, s_t (next into the buffer).
-        k_all = rbf.kernel_matrix(jnp.concatenate([w.g, g[None]]), g_next)
-        k_buf, k_next = k_all[:-1], k_all[-1]   # phi(s_j) . phi(s'), phi(s_t) . phi(s')
-        v_next = w.values(rbf, CRITIC, g_next, k_buf)  # V(s_{t+1}) (and V(s+-)), old critic
-        keep = self.continuation(cfg, nxt.done, t)
-        if branches and from_next:              # the branches' own continuation
-            keep = jnp.concatenate([keep[:1], self.branch_continuation(cfg, nxt.done[1:], t)])
-        q = nxt.reward + cfg.gamma * keep * v_next   # Q(s_t, a) = r + gamma V(s')
-        delta = q[0] - v                        # TD error
-
-        # Critic update: eta <- eta + eps delta grad_eta V(s_t).
-        c_eta = _step_size(cfg.critic_lr, alive * delta, phi_norm, cfg.max_grad_norm)
-
-        # Actor update: theta <- theta + eps [d/dmu Q-estimate] grad_theta g(s_t, theta):
-        # SF (Algorithm 1) (Q - V(s)) (a - mu) / sigma^2, MVD (Algorithm 2) c (Q+ - Q-),
-        # pathwise dQ/da at a_t (`jaxmvd.estimators`).
-        branch_step = c_eta if cfg.critic_first else 0.0
-        q_branch = q[1:] + cfg.gamma * keep[1:] * branch_step * k_next[1:]
-        dq_da = None
-        if e.pathwise:
-            value = lambda gn: (w.values(rbf, CRITIC, gn[None])[0]  # noqa: E731
-                                + branch_step * rbf.kernel(g, gn))
-            origin = jax.tree.map(lambda x: x[0], nxt) if from_next else state  # s_{t+1} or s_t
-            dq_da = jax.grad(self.q_hat(cfg, rbf, value, origin, t, self.branch_continuation))(a)
-        n_mean = 0 if mean_branches is None else mean_branches.shape[0]
-        baseline = v if e.uses_baseline else 0.0
-        signal = e.mean.signal(est.Values(q[0], q_branch[:n_mean], dq_da, baseline),
-                               mu, sigma, a, noise)
-        if learn:                               # the same Q-hat's estimate of dQ/dsigma
-            signal_sigma = e.std.signal(est.Values(q[0], q_branch[n_mean:], dq_da, baseline),
-                                        mu, sigma, a, std_noise)
-        signal = signal * self.actor_scale(cfg, sigma)
-        c_theta = _step_size(cfg.actor_lr, alive * signal, phi_norm, cfg.max_grad_norm)
-        if learn:  # log sigma <- max(log sigma + lr sigma dQ/dsigma, log sigma_final), as sigma e^c
-            c_log_sigma = _step_size(cfg.sigma_lr, alive * sigma * signal_sigma, 1.0,
-                                     cfg.max_grad_norm)
-            sigma = jnp.maximum(sigma * jnp.exp(c_log_sigma), cfg.sigma_final)
-
-        # theta . phi(s_{t+1}) and V(s_{t+1}) under the updated weights, for the next step.
-        mu = w.values(rbf, ACTOR, g_next[:1], k_buf[:, :1])[0] + c_theta * k_next[0]
-        v = v_next[0] + c_eta * k_next[0]
-        w = w.add(slot, (c_theta, c_eta), g)    # theta += c_theta phi(s_t), eta += c_eta phi(s_t)
-        nxt = jax.tree.map(lambda x: x[0], nxt)
-        if cfg.probe == "mixed":  # static: keep the episode's last live state for the probe
-            nxt = jax.tree.map(lambda n, s: jnp.where(alive > 0, n, s), nxt, state)
-        ret = ret + alive * nxt.reward
-        alive = alive * (1.0 - nxt.done)        # a terminated episode stops learning
-        return (w, nxt, g_next[0], mu, v, sigma, alive, ret), None
-
-    def episode(self, cfg, rbf, sigma, theta, eta, state, key):
-        """for t in episode length: the steps, in blocks of BLOCK whose updates are buffered.
-
-        Step t's key is fold_in(key, t), split into the action's and the mean MVD's keys; a
-        learned sigma's MVD draws (M, N) from fold_in(step key, 2), the next stream after them.
-        Returns theta, eta, sigma (changed only when learned) and the episode's return."""
-        blocks = -(-self.length // BLOCK)
-        t = jnp.arange(blocks * BLOCK)
-        k_step = jax.vmap(lambda i: jax.random.fold_in(key, i))(t)
-        k_act, k_mvd = jnp.moveaxis(jax.vmap(jax.random.split)(k_step), 1, 0)
-        eps = jax.vmap(est.normal_noise)(k_act)
-        e = est.get(cfg.estimator)            # its own draws: the mean's from k_mvd, a learned
-        mean_noise = std_noise = None           # sigma's from fold_in(step key, 2)
-        if e.mean.noise:
-            mean_noise = jax.vmap(lambda k: e.mean.noise(k, ()))(k_mvd)
-        if _learns_sigma(cfg) and e.std.noise:
-            std_noise = jax.vmap(lambda k: e.std.noise(jax.random.fold_in(k, 2), ()))(k_step)
-        xs = jax.tree.map(lambda x: x.reshape((blocks, BLOCK) + x.shape[1:]),
-                          (t, t % BLOCK, eps, mean_noise, std_noise))
-
-        def block(carry):
-            b, theta, eta, *rest = carry
-            w = BufferedWeights.start((theta, eta), rbf, BLOCK)
-            block_xs = jax.tree.map(lambda x: jax.lax.dynamic_index_in_dim(x, b, keepdims=False),
-                                    xs)
-            carry, _ = jax.lax.scan(lambda c, x: self.step(cfg, rbf, sigma, c, x),
-                                    (w, *rest), block_xs)
-            w, *rest = carry
-            return (b + 1, *w.flush(rbf), *rest)
-
-        def running(carry):                     # stop once the episode has terminated
-            b, *_, alive, _ = carry
-            return (b < blocks) & (alive > 0)
-
-        zero = jnp.zeros((), jnp.float32)
-        g = rbf.factors(state.obs)
-        init = (0, theta, eta, state, g, rbf.dot(theta, g), rbf.dot(eta, g), sigma, zero + 1.0,
-                zero)
-        _, theta, eta, last, _, _, _, sigma, _, ret = jax.lax.while_loop(running, block, init)
-        return theta, eta, sigma, ret, last  # last: the State the episode ended in (probe "mixed")
-
-    def probe(self, cfg, rbf, theta, eta, state, sigma, key, origin=None):
-        """Variance (ddof=1) of grad_variance_samples estimates of dJ/dmu at `state`, nothing
-        updated: mu and V(s) at `state`, Q(s, a) one env step from `origin` (default `state`;
-        probe "mixed": the previous episode's last state, as the authors' code does). With a
-        learned sigma also that of as many estimates of dJ/dsigma (keys from
-        fold_in(key, grad_variance_samples), the stream after the mean's), else None. Third:
-        the same draws' unbiased_grad_variance and grad_snr (`Result`)."""
-        g = rbf.factors(state.obs)
-        mu, v = rbf.dot(theta, g), rbf.dot(eta, g)
-        origin = state if origin is None else origin
-        q = self.q_hat(cfg, rbf, lambda gn: rbf.dot(eta, gn), origin, 0)
-        n = cfg.grad_variance_samples
-        keys = jax.random.split(key, n)
-        draws = jax.vmap(lambda k: est.gaussian_mean_grad(
-            cfg.estimator, q, mu, sigma, k, baseline=v))(keys)   # unbiased dJ/dmu estimates
-        mean_var = jnp.var(draws * self.actor_scale(cfg, sigma), ddof=1)
-        # the unbiased estimates' variance (differs from mean_var by c^2 when the MVD's signal
-        # leaves c out), and their SNR |mean| / std (the same for the signal: a scale)
-        extra = dict(unbiased_grad_variance=jnp.var(draws, ddof=1),
-                     grad_snr=diagnostics.snr(draws))
-        if not _learns_sigma(cfg):
-            return mean_var, None, extra
-        keys = jax.random.split(jax.random.fold_in(key, n), n)
-        draws = jax.vmap(lambda k: est.gaussian_std_grad(
-            cfg.estimator, q, mu, sigma, k, baseline=v))(keys)
-        return mean_var, jnp.var(draws, ddof=1), extra
-
-    def evaluate(self, cfg, rbf, theta, key):
-        """One episode with the mean action mu(s) (Algorithm 1/2: "Evaluate policy")."""
-        def body(carry):
-            t, state, alive, ret = carry
-            nxt = self.env.step(state, jnp.reshape(rbf.dot(theta, rbf.factors(state.obs)), (1,)))
-            return t + 1, nxt, alive * (1.0 - nxt.done), ret + alive * nxt.reward
-        zero = jnp.zeros((), jnp.float32)
-        _, _, _, ret = jax.lax.while_loop(lambda c: (c[0] < self.length) & (c[2] > 0), body,
-                                          (0, self.env.reset(key), zero + 1.0, zero))
-        return ret
-
-    def feature_count(self, cfg):
-        """The RBF features per weight vector (the Result's env_info)."""
-        return self.rbf(cfg).num_features
-
-    def weights(self, cfg, theta):
-        """(N, F) NumPy: the lanes' weights without the padding."""
-        return np.asarray(self.rbf(cfg).unpad(theta))
-
-    def initial_carry(self, cfg, log_sigma, run_keys):
-        """What `epoch` carries: (theta, eta, log sigma), and under probe "mixed" the previous
-        episode's last State (a placeholder before the first epoch, which uses its own s_0).
-        The weights start at zero."""
-        theta = eta = np.zeros((len(run_keys),) + self.rbf(cfg).shape, np.float32)
-        if cfg.probe == "mixed":
-            return theta, eta, log_sigma, jax.vmap(self.env.reset)(run_keys)
-        return theta, eta, log_sigma
-
-    def epoch(self, cfg, run_key, carry, i):
-        """for i in epochs: initialise s_0; run the episode; evaluate the policy.
-
-        carry: `initial_carry`'s theta, eta, log sigma (the learned parameter; passed through
-        unused when sigma follows a schedule) and, under probe "mixed", the previous episode's
-        last State."""
-        theta, eta, log_sigma, *last = carry
-        rbf = self.rbf(cfg)
-        learn = _learns_sigma(cfg)
-        sigma = jnp.exp(log_sigma) if learn else _sigma(cfg, i)
-        k_reset, k_probe, k_steps, k_eval = jax.random.split(jax.random.fold_in(run_key, i), 4)
-        state = self.env.reset(k_reset)
-        origin = None                           # probe "frozen": the env stepped from s_0
-        if cfg.probe == "mixed":                # from the previous episode's last state
-            origin = jax.tree.map(lambda s0, s: jnp.where(i == 0, s0, s), state, last[0])
-        grad_var, sigma_grad_var, probe_extra = self.probe(cfg, rbf, theta, eta, state, sigma,
-                                                           k_probe, origin)
-        theta, eta, sigma_end, ret, final = self.episode(cfg, rbf, sigma, theta, eta, state,
-                                                         k_steps)
-        eval_ret = self.evaluate(cfg, rbf, theta, k_eval)
-        finite = within_bound(ret, theta, eta)
-        # Named per-epoch outputs: each becomes a Result field of that name ("finite" becomes
-        # diverged_epoch).
-        out = dict(returns=ret, eval_returns=eval_ret, grad_variance=grad_var, finite=finite,
-                   sigma=jnp.asarray(sigma, jnp.float32), **probe_extra)
-        if learn:
-            log_sigma = jnp.log(sigma_end)
-            out.update(finite=finite & within_bound(log_sigma), sigma_grad_variance=sigma_grad_var)
-        return (theta, eta, log_sigma) + ((final,) if cfg.probe == "mixed" else ()), out
-
-    def chunk(self, cfg, lane_values, run_keys, carry, epoch_ids):
-        """Epochs `epoch_ids` for every lane (the leading axis of lane_values' arrays, run_keys
-        and every leaf of carry, `initial_carry`'s). A lane is one run; lane_values maps Config
-        leaf names to one value per lane (a sweep's points), the other leaves are cfg's."""
-        def one(values, run_key, c):
-            lane_cfg = cfg.replace(**values) if values else cfg
-            return jax.lax.scan(lambda c, i: self.epoch(lane_cfg, run_key, c, i), c, epoch_ids)
-        return jax.vmap(one)(lane_values, run_keys, carry)
-
-    def grouped_chunk(self, groups, cfg, lane_values, run_keys, carry, epoch_ids):
-        """`chunk` for `groups` groups of lanes one after the other (a `lax.map` over groups of
-        a vmapped chunk): each group's weights stay in the CPU's cache for the whole chunk,
-        where one vmap over hundreds of lanes would stream every lane's weights from memory at
-        every step (Pendulum, paper preset: 0.26 ms per run-epoch at 15 lanes a device, 0.37
-        at 150). groups == 1 is the plain vmap."""
-        if groups == 1:
-            return self.chunk(cfg, lane_values, run_keys, carry, epoch_ids)
-        split = lambda x: x.reshape((groups, -1) + x.shape[1:])  # noqa: E731
-        merge = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
-        out = jax.lax.map(lambda xs: self.chunk(cfg, *xs, epoch_ids),
-                          jax.tree.map(split, (lane_values, run_keys, carry)))
-        return jax.tree.map(merge, out)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -828,14 +507,14 @@ def _chunks(cfg: Config, chunk: int) -> list:
             for start, size, phase in cfg.phases() for i in range(0, size, chunk)]
 
 
-def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, devices=None,
+def _execute(cfg: Config, keys, env, runner, *, lane_values=None, devices=None,
              chunk: Optional[int] = None, callback=None, group_lanes: Optional[int] = None):
     """Run every lane of one program: the executor behind `train` and `sweep`.
 
     keys: (N,) run keys, one per lane. lane_values: Config leaf name -> (N,) values, one per lane
     (a sweep's points, cfg.num_runs lanes each); the other leaves are cfg's. group_lanes: the
     most lanes of a group (default: `_lane_layout`'s choice). Returns (outs, theta,
-    eta, timings): outs maps each of `_Run.epoch`'s output names to an (N, epochs, ...) NumPy
+    eta, timings): outs maps each of the runner's `epoch` output names to an (N, epochs, ...) NumPy
     array, theta and eta are the final weights (N, F), flattened (`runner.weights`).
     """
     lane_values = {k: _canonical(k, v) for k, v in (lane_values or {}).items()}
@@ -901,7 +580,7 @@ def _execute(cfg: Config, keys, env, runner: "_Run", *, lane_values=None, device
     return outs, theta[:n], eta[:n], timings
 
 
-def _make_result(cfg: Config, outs: dict, theta, eta, timings: dict, runner: "_Run",
+def _make_result(cfg: Config, outs: dict, theta, eta, timings: dict, runner,
                  env) -> Result:
     """The Result of cfg's runs from the executor's outputs for them (lanes in run order)."""
     s, r = cfg.num_seeds, cfg.num_repeats

@@ -1,4 +1,4 @@
-"""algorithm="a2c" (jaxmvd/a2c.py): GAE, the env-step budget, the estimators' directions against
+"""algorithm="a2c" (jaxmvd/algorithms/a2c.py): GAE, the env-step budget, the estimators' directions against
 the LQR's exact gradient, sweeps over its leaf toggles, bad input, the CLI."""
 import json
 
@@ -10,7 +10,7 @@ import pytest
 
 import envs
 from jaxmvd import Config, sweep, train
-from jaxmvd import a2c
+from jaxmvd.algorithms import a2c
 
 SMALL = dict(num_seeds=2, num_envs=4, rollout_length=4, epochs=3, hidden=(16,))
 

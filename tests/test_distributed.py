@@ -31,7 +31,7 @@ TIMEOUT = 150  # seconds for any one process (they take ~20 s on 2 busy cores)
 LIB = dict(env="pendulum", estimator="mvd", num_seeds=3, num_repeats=1, epochs=2,
            episode_length=24, rbf_per_dim=5, seed=5)
 SWEEP_LRS = [1e-4, 1e-3]  # a 2-point sweep of LIB's cell: 6 lanes over the 2 processes
-# algorithm "a2c" (jaxmvd.a2c) through the same executor: 3 runs of 2 envs each
+# algorithm "a2c" (jaxmvd.algorithms.a2c) through the same executor: 3 runs of 2 envs each
 A2C = dict(env="lqr-1d", estimator="mvd", policy="linear", num_seeds=3, num_envs=2,
            rollout_length=4, epochs=2, hidden=(8,))
 CLI = dict(env="pendulum", estimator="sf", num_seeds=3, num_repeats=1, epochs=2,

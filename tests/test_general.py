@@ -1,4 +1,4 @@
-"""The general actor-critic path (`jaxmvd.general`): parametrisations, optax optimisers, D > 1.
+"""The general actor-critic path (`jaxmvd.algorithms.ac_general`): parametrisations, optax optimisers, D > 1.
 
 The general path with policy = critic = "rbf" and sgd must be the fast factorised path (the same
 updates through jax.vjp of the dense features instead of the factorised ones): equal to float
@@ -17,7 +17,8 @@ import pytest
 
 import envs
 from jaxmvd import Config, train
-from jaxmvd import general, parametrisations
+from jaxmvd import parametrisations
+from jaxmvd.algorithms import ac_general as general
 from jaxmvd.trainer import _execute, _general_spec, _make_result, run_keys
 from tests.point_mass import PointMass
 

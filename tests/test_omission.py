@@ -7,7 +7,7 @@ import pytest
 
 import envs
 from jaxmvd import omission
-from jaxmvd.a2c import env_steps_per_epoch
+from jaxmvd.algorithms.a2c import env_steps_per_epoch
 
 
 def test_holm_adjustment_by_hand():

@@ -6,7 +6,7 @@
 `make(name, cfg, obs_dim, out_dim, low, high)` builds one: "rbf" (the paper's: linear in the
 full RBF grid of `jaxmvd.features`, weights starting at zero), "linear" (weights on the raw
 observation plus a bias, zero at the start), "mlp" (`Config.hidden` layers, `Config.activation`,
-hand-written in `mlp.py`). The general actor-critic step (`jaxmvd.general`) differentiates
+hand-written in `mlp.py`). The general actor-critic step (`jaxmvd.algorithms.ac_general`) differentiates
 apply with `jax.vjp`, whatever it computes.
 """
 from __future__ import annotations

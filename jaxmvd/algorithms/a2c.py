@@ -1,7 +1,7 @@
 """Batched advantage actor-critic (A2C) with the actor's gradient estimator as a slot.
 
 `Config(algorithm="a2c")`; the paper's one-sample online actor-critic stays `algorithm="ac"`
-(`jaxmvd.trainer`, `jaxmvd.general`). Per run, `num_envs` (E) envs run side by side, each reset
+(`jaxmvd.algorithms.ac`, `jaxmvd.algorithms.ac_general`). Per run, `num_envs` (E) envs run side by side, each reset
 on its own when it terminates or reaches the episode length L; every update:
 
     rollout: for t < T (rollout_length): a_t = mu(s_t) + sigma eps_t, one vmapped env.step of
@@ -49,7 +49,7 @@ import jax.numpy as jnp
 
 from jaxmvd import diagnostics
 from jaxmvd import estimators as est
-from jaxmvd.general import GeneralRun, ascend, transform
+from jaxmvd.algorithms.ac_general import GeneralRun, ascend, transform
 from jaxmvd.trainer import _learns_sigma, _sigma, within_bound
 
 # The envs' first states come from fold_in(run key, RESET_STREAM), a stream no epoch uses.

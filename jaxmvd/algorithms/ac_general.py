@@ -1,7 +1,7 @@
 """The general actor-critic step: any parametrisation of the policy's mean and of the critic
 (`jaxmvd.parametrisations`), optax optimisers, any action dimension D.
 
-The same online actor-critic as the paper's Algorithms 1 and 2 (`jaxmvd.trainer._Run`, whose
+The same online actor-critic as the paper's Algorithms 1 and 2 (`jaxmvd.algorithms.ac._Run`, whose
 factorised RBF path is the fast special case of this one), written for any `(init, apply)`:
 
     a_t = mu(s_t) + sigma eps; the estimator's branch actions from (mu, sigma, a_t, noise)
@@ -45,7 +45,8 @@ import optax
 from jaxmvd import diagnostics
 from jaxmvd import estimators as est
 from jaxmvd import parametrisations
-from jaxmvd.trainer import _Run, _learns_sigma, _sigma, within_bound
+from jaxmvd.algorithms.ac import _Run
+from jaxmvd.trainer import _learns_sigma, _sigma, within_bound
 
 # The parameters' initial key is fold_in(run key, INIT_STREAM), a stream no epoch uses.
 INIT_STREAM = 2**32 - 1
