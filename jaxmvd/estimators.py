@@ -199,6 +199,16 @@ class Estimator:
             std = self.std.branches(mu, sigma, a, std_noise)
         return mean, std
 
+    def step_actions(self, mu, sigma, eps, noise, std_noise=None):
+        """(a, actions, n_mean): the sampled action a = mu + sigma eps; the actions a step
+        executes from the same state, [a, the mean's branches, the std's branches] stacked
+        ((1 + K,) + shape; actions[0] is a); and how many of the branches are the mean's (the
+        std's values follow them)."""
+        a = gaussian_action(mu, sigma, eps)
+        mean, std = self.branch_actions(mu, sigma, a, noise, std_noise)
+        branches = [b for b in (mean, std) if b is not None]
+        return a, jnp.concatenate([a[None], *branches]), 0 if mean is None else mean.shape[0]
+
 
 REGISTRY: dict[str, Estimator] = {}
 

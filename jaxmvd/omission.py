@@ -41,9 +41,9 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxmvd.cli import (Parser, UsageError, _parse_float, _parse_int, add_compile_cache_flag,
-                        interrupted_exit, shown_command, start_command, terminate_as_interrupt,
-                        train_cells, usage_exit)
+from jaxmvd.cli import (Parser, UsageError, _comma_list, _parse_float, _parse_int,
+                        add_compile_cache_flag, interrupted_exit, shown_command, start_command,
+                        terminate_as_interrupt, train_cells, usage_exit)
 from jaxmvd.config import Config
 
 # task -> (env name, Config.a2c overrides, env steps per run of training, branches included)
@@ -115,29 +115,25 @@ def build_parser():
     return parser
 
 
-def _parse_list(text, flag, parse, allowed=None):
-    items = [t.strip() for t in str(text).split(",") if t.strip()]
-    if not items:
-        raise UsageError(flag, f"{flag} {text!r}: give at least one value")
-    out = []
-    for item in items:
-        try:
-            value = parse(item)
-        except Exception:
-            raise UsageError(flag, f"{flag} value {item!r} is not valid") from None
-        if allowed is not None and value not in allowed:
-            raise UsageError(flag, f"{flag} value {item!r} is unknown; allowed: "
-                             f"{', '.join(allowed)}")
-        if value in out:
-            raise UsageError(flag, f"{flag} lists {item!r} twice")
-        out.append(value)
-    return tuple(out)
+def _parse_list(text, flag, parse):
+    """A flag's comma list (`cli._comma_list`: no empty item, no value twice), each item parsed
+    by `parse`, as a tuple; a UsageError naming the flag otherwise."""
+    try:
+        return _comma_list(parse)(str(text))
+    except (argparse.ArgumentTypeError, ValueError) as err:
+        raise UsageError(flag, str(err)) from None
+
+
+def _task(text):
+    if text not in TASKS:
+        raise argparse.ArgumentTypeError(f"{text!r} is unknown; allowed: {', '.join(TASKS)}")
+    return text
 
 
 def _positive_lr(text):
-    x = float(text)
+    x = _parse_float(text)
     if not math.isfinite(x) or x <= 0:
-        raise ValueError(text)
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite actor_lr > 0")
     return x
 
 
@@ -503,7 +499,7 @@ def main(argv=None) -> int:
     command = shown_command(prog, argv)
     try:
         import envs
-        tasks = _parse_list(args.tasks, "--tasks", str, tuple(TASKS))
+        tasks = _parse_list(args.tasks, "--tasks", _task)
         lrs = _parse_list(args.pilot_lrs, "--pilot-lrs", _positive_lr)
         if args.seeds < 2:
             raise UsageError("--seeds", f"seeds={args.seeds}: Welch's test needs at least 2")

@@ -50,7 +50,7 @@ import jax.numpy as jnp
 from jaxmvd import diagnostics
 from jaxmvd import estimators as est
 from jaxmvd.algorithms.ac_general import GeneralRun, ascend, transform
-from jaxmvd.trainer import _learns_sigma, _sigma, within_bound
+from jaxmvd.trainer import _episode_length, _learns_sigma, _sigma, within_bound
 
 # The envs' first states come from fold_in(run key, RESET_STREAM), a stream no epoch uses.
 RESET_STREAM = 2**32 - 2
@@ -86,16 +86,14 @@ def env_steps_per_epoch(cfg, action_dim: int, length: int) -> int:
 def epochs_for_budget(cfg, env, env_steps: int) -> int:
     """The most epochs whose training fits in `env_steps` env steps (branches included), at least
     1: the matched-budget epochs of cfg's estimator on env."""
-    from jaxmvd.trainer import _episode_length
     per_epoch = env_steps_per_epoch(cfg, int(env.action_size), _episode_length(env, cfg))
     return max(1, int(env_steps) // per_epoch)
 
 
-def _normalised(x, on, axis=0, centre=True):
-    """(x - mean) / std over `axis` where `on` (a leaf bool), else x; centre=False: x / std."""
-    mean = jnp.mean(x, axis=axis, keepdims=True) if centre else 0.0
-    std = jnp.maximum(jnp.std(x, axis=axis, keepdims=True), NORM_EPS)
-    return jnp.where(on, (x - mean) / std, x)
+def _normalised(x, on):
+    """(x - mean) / std over the batch (the leading axis) where `on` (a leaf bool), else x."""
+    std = jnp.maximum(jnp.std(x, axis=0), NORM_EPS)
+    return jnp.where(on, (x - jnp.mean(x, axis=0)) / std, x)
 
 
 def gae(delta, ends, gamma, lam):
@@ -158,12 +156,9 @@ class A2CRun(GeneralRun):
         k_act, k_mvd, k_std, k_branch = jax.random.split(key, 4)
         mu = actor.apply(theta, state.obs)
         eps = est.normal_noise(k_act, shape)
-        a = est.gaussian_action(mu, sigma, eps)
         noise = e.mean.noise(k_mvd, shape) if e.mean.noise else None
         std_noise = e.std.noise(k_std, shape) if (_learns_sigma(cfg) and e.std.noise) else None
-        mean_b, std_b = e.branch_actions(mu, sigma, a, noise, std_noise)
-        branches = [b for b in (mean_b, std_b) if b is not None]
-        actions = jnp.concatenate([a[None], *branches])
+        a, actions, _ = e.step_actions(mu, sigma, eps, noise, std_noise)
         nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions)
         out = dict(obs=state.obs, a=a, reward=nxt.reward[0], done=nxt.done[0],
                    next_obs=nxt.obs[0], trunc=(t_env >= self.length - 1).astype(jnp.float32))
@@ -171,7 +166,7 @@ class A2CRun(GeneralRun):
             out["noise"] = noise
         if std_noise is not None:
             out["std_noise"] = std_noise
-        if branches:
+        if actions.shape[0] > 1:  # the branches' first steps, then H - 1 more each
             first = jax.tree.map(lambda x: x[1:], nxt)
             out["branch_ret"], out["branch_disc"], out["branch_obs"] = self.branch_rollout(
                 cfg, actor, theta, sigma, first, t_env, k_branch)
@@ -310,25 +305,13 @@ class A2CRun(GeneralRun):
         out = dict(returns=ret, eval_returns=eval_ret, grad_variance=jnp.sum(var),
                    grad_variance_per_action=var, finite=within_bound(ret, theta, eta),
                    sigma=self.shape_action(sigma), **extra)
-        if self.truth:
-            base = getattr(self.env, "unwrapped", self.env)
-            dK, db, _ = base.exact_gradient(carry[0]["w"].T, carry[0]["b"], sigma, cfg.gamma)
-            out["grad_cosine"] = diagnostics.cosine_similarity(first, dict(w=dK.T, b=db))
+        if self.truth:  # against the truth at the epoch's starting theta and sigma
+            out["grad_cosine"] = diagnostics.cosine_similarity(
+                first, self.true_gradient(cfg, carry[0], sigma))
         if learn:
             out.update(finite=out["finite"] & within_bound(log_sigma),
                        sigma_grad_variance=jnp.sum(sigma_var))
         return tuple(params) + tuple(envs_carry), out
-
-
-def steps_text(cfg, env) -> str:
-    """'E envs x T steps, K branch steps each (H deep): N env steps per epoch', for logs."""
-    from jaxmvd.trainer import _episode_length
-    d = int(env.action_size)
-    length = _episode_length(env, cfg)
-    return (f"{cfg.num_envs} envs x {cfg.rollout_length} steps x {updates_per_epoch(cfg, length)}"
-            f" updates per epoch, {branch_actions_per_step(cfg, d)} branch steps per step"
-            f" ({cfg.branch_horizon} deep): {env_steps_per_epoch(cfg, d, length)} env steps "
-            f"per epoch")
 
 
 __all__ = ["A2CRun", "gae", "updates_per_epoch", "branch_actions_per_step",

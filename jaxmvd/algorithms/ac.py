@@ -118,10 +118,8 @@ class _Run:
 
         # Sample action a_t from pi; for MVD also compute a+, a- with a common random number
         # (and, for a learned sigma, a_M = mu + sigma M, a_N = mu + sigma N).
-        a = est.gaussian_action(mu, sigma, eps)
-        mean_branches, std_branches = e.branch_actions(mu, sigma, a, noise, std_noise)
-        branches = [b for b in (mean_branches, std_branches) if b is not None]
-        actions = jnp.concatenate([a[None], *branches])
+        a, actions, n_mean = e.step_actions(mu, sigma, eps, noise, std_noise)
+        branches = actions.shape[0] > 1             # static
         from_next = cfg.mvd_branch_state == "next"  # static: the authors' code, not Algorithm 2
         if branches and from_next:
             # mvd_branch_state "next": a_t from s_t, then the branches (still mu(s_t) +- sigma W,
@@ -157,7 +155,6 @@ class _Run:
                                 + branch_step * rbf.kernel(g, gn))
             origin = jax.tree.map(lambda x: x[0], nxt) if from_next else state  # s_{t+1} or s_t
             dq_da = jax.grad(self.q_hat(cfg, rbf, value, origin, t, self.branch_continuation))(a)
-        n_mean = 0 if mean_branches is None else mean_branches.shape[0]
         baseline = v if e.uses_baseline else 0.0
         signal = e.mean.signal(est.Values(q[0], q_branch[:n_mean], dq_da, baseline),
                                mu, sigma, a, noise)

@@ -152,10 +152,8 @@ class GeneralRun(_Run):
         mu, mu_vjp = jax.vjp(lambda p: actor.apply(p, state.obs), theta)  # mu(s_t), (D,)
         v, v_vjp = jax.vjp(lambda p: critic.apply(p, state.obs)[0], eta)   # V(s_t)
         # Sample a_t from pi and the estimator's branch actions; execute them all from s_t.
-        a = est.gaussian_action(mu, sigma, eps)
-        mean_branches, std_branches = e.branch_actions(mu, sigma, a, noise, std_noise)
-        branches = [b for b in (mean_branches, std_branches) if b is not None]
-        actions = jnp.concatenate([a[None], *branches])
+        a, actions, n_mean = e.step_actions(mu, sigma, eps, noise, std_noise)
+        branches = actions.shape[0] > 1                     # static
         nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions)
         keep = self.continuation(cfg, nxt.done, t)
         v_next = jax.vmap(self.value_fn(critic, eta))(nxt.obs)
@@ -171,7 +169,6 @@ class GeneralRun(_Run):
         if cfg.critic_first and branches:
             q_branch = nxt.reward[1:] + cfg.gamma * keep[1:] * jax.vmap(value)(nxt.obs[1:])
         dq_da = jax.grad(self.q_fn(cfg, value, state, t))(a) if e.pathwise else None
-        n_mean = 0 if mean_branches is None else mean_branches.shape[0]
         baseline = v if e.uses_baseline else 0.0
         # Actor: the estimator's d/dmu signal, pulled back through mu(s; theta) by jax.vjp.
         signal = e.mean.signal(est.Values(q[0], q_branch[:n_mean], dq_da, baseline),
@@ -224,6 +221,13 @@ class GeneralRun(_Run):
                                                          baseline=v))(keys)
         return mean_var, jnp.var(draws, axis=0, ddof=1), extra
 
+    def true_gradient(self, cfg, theta, sigma):
+        """The exact (dJ/dK, dJ/db) of the linear policy theta = {w = K', b} at sigma
+        (`env.exact_gradient`), in theta's layout."""
+        base = getattr(self.env, "unwrapped", self.env)
+        dK, db, _ = base.exact_gradient(theta["w"].T, theta["b"], sigma, cfg.gamma)
+        return dict(w=dK.T, b=db)
+
     def truth_probe(self, cfg, nets, txs, carry, sigma, key):
         """The true (dJ/dK, dJ/db) at the epoch's starting theta and sigma
         (`env.exact_gradient`, as the linear policy's {w = K', b}) and grad_variance_samples
@@ -232,9 +236,7 @@ class GeneralRun(_Run):
         update's scale, pulled back through mu(s) = K s + b), at the starting theta, critic
         and sigma."""
         theta = carry[0]
-        base = getattr(self.env, "unwrapped", self.env)
-        dK, db, _ = base.exact_gradient(theta["w"].T, theta["b"], sigma, cfg.gamma)
-        truth = dict(w=dK.T, b=db)
+        truth = self.true_gradient(cfg, theta, sigma)
 
         def one(k):
             k_reset, k_steps = jax.random.split(k)
