@@ -13,8 +13,13 @@ from typing import Optional
 
 import jax
 
+import envs
+from jaxmvd import algorithms, optim, parametrisations
 from jaxmvd import estimators as est
+from jaxmvd.checks import check_int, check_real
 from jaxmvd.estimators import ESTIMATORS, check_kind
+from jaxmvd.parametrisations import ACTIVATIONS
+from jaxmvd.spec import MAX_WEIGHT_BYTES
 
 STATIC = {"static": True}
 SIGMA_SCHEDULES = ("std", "variance", "learn")
@@ -22,19 +27,12 @@ SIGMA_SCHEDULES = ("std", "variance", "learn")
 # looks (see Config's docstring; "current" and "frozen" are the paper's text).
 BRANCH_STATES = ("current", "next")
 PROBES = ("frozen", "mixed")
-# Parametrisations of the policy's mean and the critic (`jaxmvd.parametrisations`), and optax
-# optimisers (`jaxmvd.algorithms.ac_general`).
-PARAMETRISATIONS = ("rbf", "linear", "mlp")
-ACTIVATIONS = ("tanh", "relu")
-OPTIMIZERS = ("sgd", "adam", "rmsprop")
-# The learning algorithms: the paper's one-sample online actor-critic (`jaxmvd.trainer`,
-# `jaxmvd.algorithms.ac_general`) and the batched advantage actor-critic (`jaxmvd.algorithms.a2c`).
-ALGORITHMS = ("ac", "a2c")
-# Fields that only algorithm "a2c" reads (an "ac" config must leave them at their defaults).
-A2C_FIELDS = ("num_envs", "rollout_length", "gae_lambda", "normalize_advantage",
-              "branch_horizon")
-# The weights of one run are two float32 tensors of rbf_per_dim ** obs_dim entries.
-MAX_WEIGHT_BYTES = 8 * 2**30
+# Parametrisations of the policy's mean and the critic, and optimisers: their registries'
+# names (`jaxmvd.parametrisations.names()`, `jaxmvd.optim.names()`); ACTIVATIONS is the mlp's,
+# MAX_WEIGHT_BYTES `jaxmvd.spec`'s. The algorithms: `jaxmvd.algorithms.names()`.
+PARAMETRISATIONS = parametrisations.names()
+OPTIMIZERS = optim.names()
+ALGORITHMS = algorithms.names()  # re-export for the cli helper, removed at merge
 
 
 @dataclasses.dataclass(frozen=True)
@@ -202,7 +200,7 @@ class Config:
         `Config.paper("mountaincar", ...)`, which no published code of the authors' backs.
         """
         base = dict(mvd_constant=False, probe="mixed",
-                    mvd_branch_state="next" if _has_branches(estimator) else "current")
+                    mvd_branch_state="next" if est.values_other_actions(estimator) else "current")
         base.update(overrides)
         return cls.paper(env, estimator, **base)
 
@@ -253,26 +251,24 @@ class Config:
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad value; cheap, runs before anything is compiled."""
-        import envs  # the registry of names
-
         envs.check_name(self.env)
         check_kind(self.estimator)
         for name in ("num_seeds", "num_repeats", "epochs", "rbf_per_dim"):
-            _check_int(name, getattr(self, name), 1)
-        _check_int("grad_variance_samples", self.grad_variance_samples, 2)
+            check_int(name, getattr(self, name), 1)
+        check_int("grad_variance_samples", self.grad_variance_samples, 2)
         if self.episode_length is not None:
-            _check_int("episode_length", self.episode_length, 1)
+            check_int("episode_length", self.episode_length, 1)
         for name in ("actor_lr", "critic_lr", "sigma_lr"):
-            _check_real(name, getattr(self, name), lo=0.0, lo_open=False)
-        _check_real("gamma", self.gamma, lo=0.0, hi=1.0, lo_open=False)
+            check_real(name, getattr(self, name), lo=0.0, lo_open=False)
+        check_real("gamma", self.gamma, lo=0.0, hi=1.0, lo_open=False)
         for name in ("sigma_init", "sigma_final", "rbf_width"):
-            _check_real(name, getattr(self, name), lo=0.0)
+            check_real(name, getattr(self, name), lo=0.0)
         if self.max_grad_norm is not None:
-            _check_real("max_grad_norm", self.max_grad_norm, lo=0.0)
+            check_real("max_grad_norm", self.max_grad_norm, lo=0.0)
         if self.mvd_branch_state not in BRANCH_STATES:
             raise ValueError(f"mvd_branch_state={self.mvd_branch_state!r}; allowed: "
                              f"{', '.join(BRANCH_STATES)}")
-        if self.mvd_branch_state != "current" and not _has_branches(self.estimator):
+        if self.mvd_branch_state != "current" and not est.values_other_actions(self.estimator):
             raise ValueError(f"mvd_branch_state={self.mvd_branch_state!r} needs branch actions; "
                              f"estimator={self.estimator!r} has none: use 'current'")
         if self.probe not in PROBES:
@@ -296,33 +292,17 @@ class Config:
             "rbf", "rbf", "sgd", "sgd")
 
     def _validate_algorithm(self) -> None:
-        if self.algorithm not in ALGORITHMS:
-            raise ValueError(f"algorithm={self.algorithm!r} is unknown; allowed: "
-                             f"{', '.join(ALGORITHMS)}")
-        for name in ("num_envs", "rollout_length", "branch_horizon"):
-            _check_int(name, getattr(self, name), 1)
-        _check_real("gae_lambda", self.gae_lambda, lo=0.0, hi=1.0, lo_open=False)
-        if not isinstance(self.normalize_advantage, (bool, jax.core.Tracer)):
-            raise ValueError(f"normalize_advantage={self.normalize_advantage!r} must be True or "
-                             "False")
-        if self.algorithm == "ac":
-            plain = Config()
-            for name in A2C_FIELDS:
-                value = getattr(self, name)
-                if not isinstance(value, jax.core.Tracer) and not math.isclose(
-                        float(value), float(getattr(plain, name)), rel_tol=1e-6):
-                    raise ValueError(f"{name}={value!r} applies to algorithm='a2c' only; with "
-                                     f"algorithm='ac' leave it at {getattr(plain, name)!r}")
-            return
-        if self.probe != "frozen":
-            raise ValueError(f"probe={self.probe!r} is algorithm 'ac''s (the authors' code); "
-                             "algorithm='a2c' probes at its envs' states: use 'frozen'")
-        if self.mvd_branch_state != "current":
-            raise ValueError(f"mvd_branch_state={self.mvd_branch_state!r} is algorithm 'ac''s; "
-                             "algorithm='a2c' branches from s_t: use 'current'")
-        if self.branch_horizon != 1 and not est.REGISTRY[self.estimator].has_branches:
-            raise ValueError(f"branch_horizon={self.branch_horizon} needs MVD's branches; "
-                             f"estimator={self.estimator!r} has none: use 1")
+        """cfg.algorithm registered (`jaxmvd.algorithms`), the fields only other algorithms use
+        at their defaults, and the algorithm's own checks (`Runner.validate`)."""
+        runner = algorithms.get(self.algorithm)
+        plain = Config()
+        for name, owners in algorithms.fields_of_others(self.algorithm).items():
+            value, default = getattr(self, name), getattr(plain, name)
+            if not isinstance(value, jax.core.Tracer) and not _same_value(value, default):
+                allowed = " or ".join(f"algorithm={o!r}" for o in owners)
+                raise ValueError(f"{name}={value!r} applies to {allowed} only; with "
+                                 f"algorithm={self.algorithm!r} leave it at {default!r}")
+        runner.validate(self)
 
     def _validate_general(self) -> None:
         for name in ("policy", "critic"):
@@ -363,31 +343,12 @@ class Config:
                              f"(epochs={self.epochs})")
 
 
-def _has_branches(kind) -> bool:
-    """Whether the estimator steps the env with other actions than the executed one (MVD's
-    branches, pathwise's differentiated step), so `mvd_branch_state` applies; False for an
-    unknown name (validate names it)."""
-    return kind in est.REGISTRY and est.REGISTRY[kind].values_other_actions
-
-
-def _check_int(name, value, lo):
-    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
-        raise ValueError(f"{name}={value!r} must be an integer >= {lo}")
-
-
-def _check_real(name, value, lo=None, hi=None, lo_open=True):
-    if isinstance(value, jax.core.Tracer):
-        return
+def _same_value(value, default) -> bool:
+    """value equals default (numbers to 1e-6 relative; anything else by ==)."""
     try:
-        x = float(value)
+        return math.isclose(float(value), float(default), rel_tol=1e-6)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}={value!r} must be a number") from None
-    if not math.isfinite(x):
-        raise ValueError(f"{name}={value!r} must be finite")
-    if lo is not None and (x <= lo if lo_open else x < lo):
-        raise ValueError(f"{name}={value!r} must be {'>' if lo_open else '>='} {lo}")
-    if hi is not None and x > hi:
-        raise ValueError(f"{name}={value!r} must be <= {hi}")
+        return value == default
 
 
 jax.tree_util.register_dataclass(
@@ -396,5 +357,5 @@ jax.tree_util.register_dataclass(
     meta_fields=[f.name for f in dataclasses.fields(Config) if f.metadata.get("static")],
 )
 
-__all__ = ["Config", "ALGORITHMS", "A2C_FIELDS", "ESTIMATORS", "SIGMA_SCHEDULES", "BRANCH_STATES", "PROBES",
-           "MAX_WEIGHT_BYTES"]
+__all__ = ["Config", "ESTIMATORS", "SIGMA_SCHEDULES", "BRANCH_STATES", "PROBES", "PARAMETRISATIONS",
+           "OPTIMIZERS", "ACTIVATIONS", "MAX_WEIGHT_BYTES"]

@@ -264,6 +264,13 @@ def check_kind(kind: str) -> None:
         raise ValueError(f"unknown estimator {kind!r}; allowed: {', '.join(REGISTRY)}")
 
 
+def values_other_actions(kind) -> bool:
+    """Whether estimator `kind` steps the env with other actions than the executed one (MVD's
+    branches, pathwise's differentiated step; `Estimator.values_other_actions`), so
+    `Config.mvd_branch_state` applies; False for an unknown name (`check_kind` names it)."""
+    return kind in REGISTRY and REGISTRY[kind].values_other_actions
+
+
 def get(kind: str) -> Estimator:
     """The registered estimator of that name (ValueError naming the allowed ones)."""
     check_kind(kind)

@@ -33,16 +33,17 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
+from jaxmvd.algorithms import make_runner
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
-from jaxmvd.trainer import (Result, _check_call, _execute, _make_result, _warn_if_one_core,
-                            check, make_runner, run_keys, weight_bytes)
+from jaxmvd.result import Result
+from jaxmvd.spec import weight_bytes
+from jaxmvd.trainer import check, check_call, execute, make_result, run_keys, warn_if_one_core
 
 # The Config fields a sweep vmaps (pytree leaves) and those that change the program.
 LEAF_FIELDS = tuple(f.name for f in dataclasses.fields(Config) if not f.metadata.get("static"))
 STATIC_FIELDS = tuple(f.name for f in dataclasses.fields(Config) if f.metadata.get("static"))
 # Result's arrays (everything but config, timings and env_info), indexed (seed, repeat, ...).
-RESULT_ARRAYS = tuple(f.name for f in dataclasses.fields(Result)
-                      if f.name not in ("config", "timings", "env_info"))
+RESULT_ARRAYS = Result.array_fields()
 
 
 # ----------------------------------------------------------------------------------------------
@@ -234,7 +235,7 @@ def check_sweep(cfg: Config, *, brax_env=None, max_weight_bytes: int = MAX_WEIGH
     returns the axes as name -> tuple. Raises ValueError with one line naming the bad value and
     the first point that has it."""
     brax_env, axes = _env_argument(brax_env, axes)
-    return _plan(cfg, axes, brax_env, max_weight_bytes, point_config)[0]
+    return plan(cfg, axes, brax_env, max_weight_bytes, point_config)[0]
 
 
 def _static_base(cfg: Config, fixed: dict, point_config=None) -> Config:
@@ -264,7 +265,7 @@ def grid_configs(cfg: Config, point_config=None, **axes) -> list:
     return out
 
 
-def _plan(cfg: Config, axes: dict, brax_env, max_weight_bytes, point_config=None):
+def plan(cfg: Config, axes: dict, brax_env, max_weight_bytes, point_config=None):
     """(axes, plans, leaf axis names, grid shape): one plan per combination of the static axes'
     values, (fixed values, its Config, env, batches of leaf points, batch size). Every point's
     Config is checked (`trainer.check`), so an axis wins over cfg's own value: only a point
@@ -371,9 +372,9 @@ def sweep(cfg: Config, key, *, chunk_epochs: Optional[int] = None,
     """
     t_start = time.perf_counter()
     brax_env, axes = _env_argument(brax_env, axes)
-    _check_call(key, chunk_epochs, devices)
-    axes, plans, leaf_names, grid = _plan(cfg, axes, brax_env, max_weight_bytes, point_config)
-    _warn_if_one_core(devices)
+    check_call(key, chunk_epochs, devices)
+    axes, plans, leaf_names, grid = plan(cfg, axes, brax_env, max_weight_bytes, point_config)
+    warn_if_one_core(devices)
     if callback == AUTO:
         callback = TerminalProgress()
 
@@ -394,7 +395,7 @@ def sweep(cfg: Config, key, *, chunk_epochs: Optional[int] = None,
             info = dict(computation=done, computations=total, label=label, points=real)
             hook = None if callback is None else (lambda p, info=info: callback({**p, **info}))
             batch_keys = keys if len(batch) == 1 else _tile(keys, len(batch))
-            outs, theta, eta, t = _execute(base, batch_keys, env, runner, lane_values=lanes,
+            outs, theta, eta, t = execute(base, batch_keys, env, runner, lane_values=lanes,
                                            devices=devices, chunk=chunk_epochs, callback=hook)
             for k in timings:
                 timings[k] += t[k]
@@ -402,11 +403,11 @@ def sweep(cfg: Config, key, *, chunk_epochs: Optional[int] = None,
             for p, leaf in enumerate(batch[:real]):
                 lanes_p = slice(p * n, (p + 1) * n)
                 point_cfg = base.replace(**leaf)
-                results[tuple(_index_of(axes, {**fixed, **leaf}))] = _make_result(
+                results[tuple(_index_of(axes, {**fixed, **leaf}))] = make_result(
                     point_cfg, {k: v[lanes_p] for k, v in outs.items()}, theta[lanes_p],
                     eta[lanes_p], share, runner, env)
     timings.update(wall_seconds=time.perf_counter() - t_start, computations=total)
-    return _assemble(cfg, axes, grid, results, timings)
+    return assemble(cfg, axes, grid, results, timings)
 
 
 def _tile(keys, times: int):
@@ -419,7 +420,7 @@ def _index_of(axes: dict, values: dict):
             for name, axis in axes.items()]
 
 
-def _assemble(cfg, axes, grid, results: dict, timings: dict) -> SweepResult:
+def assemble(cfg, axes, grid, results: dict, timings: dict) -> SweepResult:
     """Stack the points' Results into arrays with the grid's axes in front (padded where a
     static axis changes a size)."""
     configs, point_timings, env_info, shapes = (np.empty(grid, object) for _ in range(4))
@@ -451,4 +452,9 @@ def _assemble(cfg, axes, grid, results: dict, timings: dict) -> SweepResult:
                        timings=timings)
 
 
-__all__ = ["sweep", "check_sweep", "grid_configs", "SweepResult", "TerminalProgress", "LEAF_FIELDS", "STATIC_FIELDS", "RESULT_ARRAYS"]
+__all__ = ["sweep", "check_sweep", "grid_configs", "plan", "assemble", "SweepResult",
+           "TerminalProgress", "LEAF_FIELDS", "STATIC_FIELDS", "RESULT_ARRAYS"]
+
+
+# re-export for the cli helper, removed at merge (cli.py imports the old name)
+_plan = plan

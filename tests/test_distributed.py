@@ -52,12 +52,12 @@ from jaxmvd import Config, train, trainer
 SWEEP_LRS = {lrs!r}
 
 shards = []
-fetch = trainer._fetch_outputs
+fetch = trainer.fetch_outputs
 def spy(tree):                      # the runs this process holds, just before the all-gather
     leaf = jax.tree.leaves(tree)[0]
     shards.append([[s.index[0].start, s.index[0].stop] for s in leaf.addressable_shards])
     return fetch(tree)
-trainer._fetch_outputs = spy
+trainer.fetch_outputs = spy
 cfg = Config.paper({cfg})
 r = train(cfg, jax.random.key({seed}), chunk_epochs=1)   # 2 chunks, one compiled program
 n_shards = len(shards)

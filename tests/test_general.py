@@ -19,7 +19,7 @@ import envs
 from jaxmvd import Config, train
 from jaxmvd import parametrisations
 from jaxmvd.algorithms import ac_general as general
-from jaxmvd.trainer import _execute, _general_spec, _make_result, run_keys
+from jaxmvd.trainer import execute, _general_spec, make_result, run_keys
 from tests.point_mass import PointMass
 
 
@@ -28,8 +28,8 @@ def train_general(cfg, key, env=None):
     env = env or envs.make(cfg.env)
     runner = general.GeneralRun(cfg, env, _general_spec(env, cfg))
     keys = run_keys(key, cfg.num_seeds, cfg.num_repeats)
-    outs, theta, eta, timings = _execute(cfg, keys, env, runner)
-    return _make_result(cfg, outs, theta, eta, timings, runner, env)
+    outs, theta, eta, timings = execute(cfg, keys, env, runner)
+    return make_result(cfg, outs, theta, eta, timings, runner, env)
 
 
 @pytest.mark.parametrize("env_name, kind, extra", [

@@ -274,13 +274,13 @@ def test_a_sweeps_groups_are_trains_program_for_one_point(monkeypatch):
     call of that point gives each device, so the sweep compiles train's per-group program;
     unless that would pad more lanes than groups of at most GROUP_LANES."""
     seen = []
-    layout = trainer._lane_layout
+    layout = trainer.lane_layout
 
     def spy(*args):
         seen.append(layout(*args))
         return seen[-1]
 
-    monkeypatch.setattr(trainer, "_lane_layout", spy)
+    monkeypatch.setattr(trainer, "lane_layout", spy)
     devices = jax.devices()[:1]
     cfg = TINY.replace(num_seeds=3)            # 3 runs a point: one group of 3 lanes in train
     train(cfg, jax.random.key(0), devices=devices)
@@ -291,5 +291,5 @@ def test_a_sweeps_groups_are_trains_program_for_one_point(monkeypatch):
     # Where train's share would pad more (3 runs on 2 devices: 2 a device), the plain groups.
     assert layout(6, 3, 2) == (6, 1)
     # Large points keep groups of at most GROUP_LANES, as train does.
-    assert layout(6000, 3000, 2) == trainer._layout(6000, 2, trainer.GROUP_LANES) == (6016, 94)
-    assert trainer._group_lanes(3000, 2) == trainer.GROUP_LANES
+    assert layout(6000, 3000, 2) == trainer.layout(6000, 2, trainer.GROUP_LANES) == (6016, 94)
+    assert trainer.group_lanes(3000, 2) == trainer.GROUP_LANES

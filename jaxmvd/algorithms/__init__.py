@@ -1,32 +1,37 @@
-"""The learning algorithms: per-run programs that `jaxmvd.trainer`'s executor runs for every seed
-and repeat at once.
+"""The learning algorithms: per-run programs (`Runner`s, `base.py`) that `jaxmvd.trainer`'s
+executor runs for every seed and repeat at once, and the registry from `Config.algorithm` to
+them.
 
-- `ac.py`: the paper's one-sample online actor-critic, Algorithms 1 and 2 (`algorithm="ac"`),
-  on its factorised fast path (RBF features, SGD, one action).
-- `ac_general.py`: the same algorithm for any parametrisation (`jaxmvd.parametrisations`), optax
-  optimiser and action dimension, through `jax.vjp`.
-- `a2c.py`: the batched advantage actor-critic (`algorithm="a2c"`).
+- "ac": the paper's one-sample online actor-critic, Algorithms 1 and 2: `general_ac.GeneralAC`
+  for any parametrisation (`jaxmvd.parametrisations`), optax optimiser and action dimension,
+  which hands a config on its factorised fast path (RBF features, SGD, one action;
+  `jaxmvd.spec.uses_fast_path`) to `fast_ac.FastAC` (`Runner.variant`).
+- "a2c": the batched advantage actor-critic (`a2c.A2C`).
 
-Every one is a class with the executor's interface (`initial_carry`, `epoch`, `chunk` /
-`grouped_chunk`, `weights`, `feature_count`, the env spec `low`, `high`, `length`), and takes its
-actor's gradient from the estimator registry (`jaxmvd.estimators`). To add an algorithm: write
-its module and add it to `make_runner` (and its name to `config.ALGORITHMS`).
+What GeneralAC and A2C share (nets, Q-hat, the probe, the evaluation, the exact gradient) is in
+`shared.py`. Every algorithm takes its actor's gradient from the estimator registry
+(`jaxmvd.estimators`). To add an algorithm: write a `Runner` subclass and `register` it (no
+file of jaxmvd/ changes; tests/reinforce_algorithm.py is an example).
 """
 from __future__ import annotations
 
+from jaxmvd.algorithms.a2c import A2C
+from jaxmvd.algorithms.base import Runner, fields_of_others, get, names, register
+from jaxmvd.algorithms.fast_ac import FastAC
+from jaxmvd.algorithms.general_ac import GeneralAC
+from jaxmvd.spec import env_spec
 
-def make_runner(cfg, env):
-    """The per-run program for cfg on env: `ac._Run` (the fast path), `ac_general.GeneralRun`
-    (algorithm "ac" on the general path) or `a2c.A2CRun` (algorithm "a2c")."""
-    from jaxmvd.trainer import _env_spec, uses_general_path
-    if cfg.algorithm == "a2c":
-        from jaxmvd.algorithms.a2c import A2CRun
-        return A2CRun(cfg, env, _env_spec(env, cfg))
-    if uses_general_path(cfg, env):
-        from jaxmvd.algorithms.ac_general import GeneralRun
-        return GeneralRun(cfg, env, _env_spec(env, cfg))
-    from jaxmvd.algorithms.ac import _Run
-    return _Run(cfg, env)
+register("ac", GeneralAC)
+register("a2c", A2C)
 
 
-__all__ = ["make_runner"]
+def make_runner(cfg, env) -> Runner:
+    """The runner of cfg on env: the registered class of cfg.algorithm, or the variant it
+    names for them (`Runner.variant`: "ac" takes `FastAC` on the fast path), built with the
+    env's spec."""
+    cls = get(cfg.algorithm).variant(cfg, env)
+    return cls(cfg, env, env_spec(env, cfg))
+
+
+__all__ = ["Runner", "FastAC", "GeneralAC", "A2C", "register", "get", "names", "make_runner",
+           "fields_of_others"]

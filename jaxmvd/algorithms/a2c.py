@@ -1,7 +1,7 @@
 """Batched advantage actor-critic (A2C) with the actor's gradient estimator as a slot.
 
 `Config(algorithm="a2c")`; the paper's one-sample online actor-critic stays `algorithm="ac"`
-(`jaxmvd.algorithms.ac`, `jaxmvd.algorithms.ac_general`). Per run, `num_envs` (E) envs run side by side, each reset
+(`jaxmvd.algorithms.fast_ac`, `jaxmvd.algorithms.general_ac`). Per run, `num_envs` (E) envs run side by side, each reset
 on its own when it terminates or reaches the episode length L; every update:
 
     rollout: for t < T (rollout_length): a_t = mu(s_t) + sigma eps_t, one vmapped env.step of
@@ -44,13 +44,21 @@ direction before the optimiser, at the epoch's starting theta and sigma) with th
 """
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import jax
 import jax.numpy as jnp
 
 from jaxmvd import diagnostics
 from jaxmvd import estimators as est
-from jaxmvd.algorithms.ac_general import GeneralRun, ascend, transform
-from jaxmvd.trainer import _episode_length, _learns_sigma, _sigma, within_bound
+from jaxmvd.algorithms import shared
+from jaxmvd.algorithms.base import Runner
+from jaxmvd.algorithms.shared import Params
+from jaxmvd.checks import check_int, check_real
+from jaxmvd.optim import ascend
+from jaxmvd.result import within_bound
+from jaxmvd.schedule import learns_sigma, sigma as scheduled_sigma
+from jaxmvd.spec import episode_length
 
 # The envs' first states come from fold_in(run key, RESET_STREAM), a stream no epoch uses.
 RESET_STREAM = 2**32 - 2
@@ -68,7 +76,7 @@ def branch_actions_per_step(cfg, action_dim: int) -> int:
     pathwise's differentiated step)."""
     e = est.get(cfg.estimator)
     k = 2 * action_dim if e.has_branches else 0
-    if e.has_branches and _learns_sigma(cfg):
+    if e.has_branches and learns_sigma(cfg):
         k += 2 * action_dim
     return k + (1 if e.pathwise else 0)
 
@@ -86,7 +94,7 @@ def env_steps_per_epoch(cfg, action_dim: int, length: int) -> int:
 def epochs_for_budget(cfg, env, env_steps: int) -> int:
     """The most epochs whose training fits in `env_steps` env steps (branches included), at least
     1: the matched-budget epochs of cfg's estimator on env."""
-    per_epoch = env_steps_per_epoch(cfg, int(env.action_size), _episode_length(env, cfg))
+    per_epoch = env_steps_per_epoch(cfg, int(env.action_size), episode_length(env, cfg))
     return max(1, int(env_steps) // per_epoch)
 
 
@@ -106,21 +114,66 @@ def gae(delta, ends, gamma, lam):
     return adv
 
 
-class A2CRun(GeneralRun):
-    """The per-run computation of A2C; `_Run`'s interface to the executor (`jaxmvd.trainer`)."""
+class Envs(NamedTuple):
+    """The E envs of a run: their States, their step counts within the episode and their
+    running returns."""
+    states: Any
+    t_env: Any
+    ep_ret: Any
+
+
+class Carry(NamedTuple):
+    """What an epoch carries: the run's parameters (`shared.Params`) and its envs."""
+    params: Params
+    envs: Envs
+
+
+class A2C(Runner):
+    """The per-run computation of A2C."""
+
+    FIELDS = ("num_envs", "rollout_length", "gae_lambda", "normalize_advantage",
+              "branch_horizon")
+
+    @classmethod
+    def validate(cls, cfg) -> None:
+        for name in ("num_envs", "rollout_length", "branch_horizon"):
+            check_int(name, getattr(cfg, name), 1)
+        check_real("gae_lambda", cfg.gae_lambda, lo=0.0, hi=1.0, lo_open=False)
+        if not isinstance(cfg.normalize_advantage, (bool, jax.core.Tracer)):
+            raise ValueError(f"normalize_advantage={cfg.normalize_advantage!r} must be True or "
+                             "False")
+        if cfg.probe != "frozen":
+            raise ValueError(f"probe={cfg.probe!r} is algorithm 'ac''s (the authors' code); "
+                             "algorithm='a2c' probes at its envs' states: use 'frozen'")
+        if cfg.mvd_branch_state != "current":
+            raise ValueError(f"mvd_branch_state={cfg.mvd_branch_state!r} is algorithm 'ac''s; "
+                             "algorithm='a2c' branches from s_t: use 'current'")
+        if cfg.branch_horizon != 1 and not est.get(cfg.estimator).has_branches:
+            raise ValueError(f"branch_horizon={cfg.branch_horizon} needs MVD's branches; "
+                             f"estimator={cfg.estimator!r} has none: use 1")
 
     def __init__(self, cfg, env, spec):
         super().__init__(cfg, env, spec)
+        self.obs_dim, self.action_dim = shared.dims(env)
+        self.truth = shared.has_exact_gradient(cfg, env, self.length)
         self.updates = updates_per_epoch(cfg, self.length)
 
     def env_steps_per_epoch(self, cfg) -> int:
         return env_steps_per_epoch(cfg, self.action_dim, self.length)
 
+    def feature_count(self, cfg):
+        return shared.feature_count(self, cfg)
+
+    def weights(self, cfg, params):
+        return shared.flat_weights(params)
+
+    def final_weights(self, carry: Carry):
+        return carry.params.theta, carry.params.eta
+
     # --- set-up -------------------------------------------------------------------------------
-    def initial_carry(self, cfg, log_sigma, run_keys):
-        """The general path's parameters and optimiser states, then the E envs' States, their
-        step counts within the episode and their running returns."""
-        carry = super().initial_carry(cfg, log_sigma, run_keys)[:6]
+    def initial_carry(self, cfg, log_sigma, run_keys) -> Carry:
+        """The parameters and optimiser states (`shared.initial_params`), then the E envs."""
+        params = shared.initial_params(self, cfg, log_sigma, run_keys)
         e = cfg.num_envs
 
         def envs(k):
@@ -128,7 +181,8 @@ class A2CRun(GeneralRun):
                 jax.random.fold_in(k, RESET_STREAM), e))
         states = jax.vmap(envs)(run_keys)
         n = len(run_keys)
-        return carry + (states, jnp.zeros((n, e), jnp.int32), jnp.zeros((n, e), jnp.float32))
+        return Carry(params, Envs(states, jnp.zeros((n, e), jnp.int32),
+                                  jnp.zeros((n, e), jnp.float32)))
 
     # --- the rollout --------------------------------------------------------------------------
     def branch_rollout(self, cfg, actor, theta, sigma, first, t_env, key):
@@ -157,7 +211,7 @@ class A2CRun(GeneralRun):
         mu = actor.apply(theta, state.obs)
         eps = est.normal_noise(k_act, shape)
         noise = e.mean.noise(k_mvd, shape) if e.mean.noise else None
-        std_noise = e.std.noise(k_std, shape) if (_learns_sigma(cfg) and e.std.noise) else None
+        std_noise = e.std.noise(k_std, shape) if (learns_sigma(cfg) and e.std.noise) else None
         a, actions, _ = e.step_actions(mu, sigma, eps, noise, std_noise)
         nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions)
         out = dict(obs=state.obs, a=a, reward=nxt.reward[0], done=nxt.done[0],
@@ -171,8 +225,8 @@ class A2CRun(GeneralRun):
             out["branch_ret"], out["branch_disc"], out["branch_obs"] = self.branch_rollout(
                 cfg, actor, theta, sigma, first, t_env, k_branch)
         if e.pathwise:
-            value = self.value_fn(critic, eta)
-            out["dq_da"] = jax.grad(self.q_fn(cfg, value, state, t_env))(a)
+            value = shared.value_fn(critic, eta)
+            out["dq_da"] = jax.grad(shared.q_fn(self, cfg, value, state, t_env))(a)
         return jax.tree.map(lambda x: x[0], nxt), out
 
     def rollout(self, cfg, nets, theta, eta, sigma, carry, key):
@@ -197,13 +251,13 @@ class A2CRun(GeneralRun):
         return jax.lax.scan(one, carry, jnp.arange(cfg.rollout_length))
 
     # --- the update ---------------------------------------------------------------------------
-    def update(self, cfg, nets, txs, params, sigma, batch):
+    def update(self, cfg, nets, txs, params: Params, sigma, batch):
         """One update of critic, actor (and a learned log sigma) from the rollout's batch
         (leaves (T, E, ...)); returns the new params and the actor's ascent direction."""
         actor, critic = nets
         a_tx, c_tx = txs
         theta, eta, a_st, c_st, log_sigma, s_st = params
-        e, learn = est.get(cfg.estimator), _learns_sigma(cfg)
+        e, learn = est.get(cfg.estimator), learns_sigma(cfg)
         t_len, n_env = batch["reward"].shape
         n = t_len * n_env
         flat = lambda x: jnp.reshape(x, (n,) + x.shape[2:])  # noqa: E731
@@ -251,7 +305,7 @@ class A2CRun(GeneralRun):
 
         noise = flat(batch["noise"]) if "noise" in batch else None
         signal = signals(e.mean, None if q_branch is None else q_branch[:, :n_mean], noise)
-        signal = signal * self.actor_scale(cfg, sigma)
+        signal = signal * shared.actor_scale(cfg, sigma)
         direction = mu_vjp(signal / n)[0]                 # the batch-mean ascent direction
         new_theta, a_st = ascend(a_tx, cfg.actor_lr, theta, a_st, direction)
         if learn:  # log sigma along sigma * d/dsigma, floored at log sigma_final
@@ -261,58 +315,56 @@ class A2CRun(GeneralRun):
             log_sigma, s_st = ascend(a_tx, cfg.sigma_lr, log_sigma, s_st,
                                      sigma * jnp.mean(signal_sigma, axis=0))
             log_sigma = jnp.maximum(log_sigma, jnp.log(cfg.sigma_final))
-        return (new_theta, new_eta, a_st, c_st, log_sigma, s_st), direction
+        return Params(new_theta, new_eta, a_st, c_st, log_sigma, s_st), direction
 
     # --- an epoch -----------------------------------------------------------------------------
-    def epoch(self, cfg, run_key, carry, i):
+    def epoch(self, cfg, run_key, carry: Carry, i):
         """for i in epochs: probe at the envs' states; ceil(L / T) rollouts and updates;
         evaluate the policy."""
-        params, envs_carry = carry[:6], carry[6:]
-        nets = self.nets(cfg)
-        txs = (transform(cfg.actor_optimizer, cfg.max_grad_norm),
-               transform(cfg.critic_optimizer, cfg.max_grad_norm))
-        learn = _learns_sigma(cfg)
-        log_sigma = params[4]
+        start = carry.params
+        nets = shared.nets(self, cfg)
+        txs = shared.optimisers(cfg)
+        learn = learns_sigma(cfg)
         sigma_of = lambda ls: jnp.exp(ls) if learn else jnp.broadcast_to(  # noqa: E731
-            jnp.asarray(_sigma(cfg, i), jnp.float32), ls.shape)
-        sigma = sigma_of(log_sigma)
+            jnp.asarray(scheduled_sigma(cfg, i), jnp.float32), ls.shape)
+        sigma = sigma_of(start.log_sigma)
         k_probe, k_updates, k_eval = jax.random.split(jax.random.fold_in(run_key, i), 3)
-        theta, eta = params[0], params[1]
-        states = envs_carry[0]
-        probe = jax.vmap(lambda s, k: self.probe(cfg, nets, theta, eta, s, sigma, k))(
-            states, jax.random.split(k_probe, cfg.num_envs))
+        theta, eta = start.theta, start.eta
+        probe = jax.vmap(lambda s, k: shared.probe(self, cfg, nets, theta, eta, s, sigma, k))(
+            carry.envs.states, jax.random.split(k_probe, cfg.num_envs))
         var, sigma_var, extra = jax.tree.map(lambda x: jnp.mean(x, axis=0), probe)
 
         def one_update(c, u):
-            params, envs_carry, first_direction = c
-            sigma = sigma_of(params[4])
+            params, envs, first_direction = c
+            sigma = sigma_of(params.log_sigma)
             (states, t_env, ep_ret, ended_sum, ended_count), batch = self.rollout(
-                cfg, nets, params[0], params[1], sigma, envs_carry + (zero, zero),
+                cfg, nets, params.theta, params.eta, sigma, tuple(envs) + (zero, zero),
                 jax.random.fold_in(k_updates, u))
             params, direction = self.update(cfg, nets, txs, params, sigma, batch)
             if first_direction is not None:
                 first_direction = jax.tree.map(lambda f, d: jnp.where(u == 0, d, f),
                                                first_direction, direction)
-            return (params, (states, t_env, ep_ret), first_direction), (ended_sum, ended_count)
+            return (params, Envs(states, t_env, ep_ret), first_direction), (ended_sum,
+                                                                            ended_count)
 
         zero = jnp.zeros((), jnp.float32)
         first = jax.tree.map(jnp.zeros_like, theta) if self.truth else None
-        (params, envs_carry, first), (ended_sum, ended_count) = jax.lax.scan(
-            one_update, (params, tuple(envs_carry), first), jnp.arange(self.updates))
+        (params, envs, first), (ended_sum, ended_count) = jax.lax.scan(
+            one_update, (start, carry.envs, first), jnp.arange(self.updates))
         ret = jnp.sum(ended_sum) / jnp.maximum(jnp.sum(ended_count), 1.0)
-        theta, eta, log_sigma = params[0], params[1], params[4]
-        eval_ret = self.evaluate_general(cfg, nets[0], theta, k_eval)
+        theta, eta, log_sigma = params.theta, params.eta, params.log_sigma
+        eval_ret = shared.evaluate(self, nets[0], theta, k_eval)
         out = dict(returns=ret, eval_returns=eval_ret, grad_variance=jnp.sum(var),
                    grad_variance_per_action=var, finite=within_bound(ret, theta, eta),
-                   sigma=self.shape_action(sigma), **extra)
+                   sigma=shared.shape_action(self, sigma), **extra)
         if self.truth:  # against the truth at the epoch's starting theta and sigma
             out["grad_cosine"] = diagnostics.cosine_similarity(
-                first, self.true_gradient(cfg, carry[0], sigma))
+                first, shared.true_gradient(self, cfg, start.theta, sigma))
         if learn:
             out.update(finite=out["finite"] & within_bound(log_sigma),
                        sigma_grad_variance=jnp.sum(sigma_var))
-        return tuple(params) + tuple(envs_carry), out
+        return Carry(params, envs), out
 
 
-__all__ = ["A2CRun", "gae", "updates_per_epoch", "branch_actions_per_step",
+__all__ = ["A2C", "Carry", "Envs", "gae", "updates_per_epoch", "branch_actions_per_step",
            "env_steps_per_update", "env_steps_per_epoch", "epochs_for_budget"]

@@ -6,33 +6,38 @@
 `make(name, cfg, obs_dim, out_dim, low, high)` builds one: "rbf" (the paper's: linear in the
 full RBF grid of `jaxmvd.features`, weights starting at zero), "linear" (weights on the raw
 observation plus a bias, zero at the start), "mlp" (`Config.hidden` layers, `Config.activation`,
-hand-written in `mlp.py`). The general actor-critic step (`jaxmvd.algorithms.ac_general`) differentiates
-apply with `jax.vjp`, whatever it computes.
+hand-written in `mlp.py`). The general actor-critic (`jaxmvd.algorithms.general_ac`)
+differentiates apply with `jax.vjp`, whatever it computes. `REGISTRY` is the one list of them:
+each module gives `make(cfg, obs_dim, out_dim, low, high)` and `num_params(cfg, obs_dim,
+out_dim)` (the count the memory check uses and the built one reports).
 """
 from __future__ import annotations
 
-import dataclasses
-from typing import Any, Callable
+from jaxmvd.parametrisations import linear, mlp, rbf
+from jaxmvd.parametrisations.base import Parametrisation
+from jaxmvd.parametrisations.mlp import ACTIVATIONS
 
-from jaxmvd.config import ACTIVATIONS, PARAMETRISATIONS
-
+REGISTRY = {"rbf": rbf, "linear": linear, "mlp": mlp}
 # "rbf" holds rbf_per_dim ** obs_dim weights per output; beyond this many it is refused.
 MAX_RBF_FEATURES = 10**6
 
 
-@dataclasses.dataclass(frozen=True)
-class Parametrisation:
-    name: str
-    init: Callable[[Any], Any]
-    apply: Callable[[Any, Any], Any]
-    num_params: int
+def names() -> tuple:
+    """The parametrisations' names, in registration order."""
+    return tuple(REGISTRY)
+
+
+def _module(name: str):
+    if name not in REGISTRY:
+        raise ValueError(f"unknown parametrisation {name!r}; allowed: {', '.join(names())}")
+    return REGISTRY[name]
 
 
 def check(name: str, what: str, cfg, obs_dim: int, low, high) -> None:
     """One-line ValueError for a parametrisation `name` (of the `what`: "policy" or "critic")
     that cannot be built for this config and observation."""
-    if name not in PARAMETRISATIONS:
-        raise ValueError(f"{what}={name!r} is unknown; allowed: {', '.join(PARAMETRISATIONS)}")
+    if name not in REGISTRY:
+        raise ValueError(f"{what}={name!r} is unknown; allowed: {', '.join(names())}")
     if name == "rbf":
         if low is None or high is None:
             raise ValueError(f"{what}='rbf' needs finite observation bounds (observation_low/"
@@ -45,27 +50,13 @@ def check(name: str, what: str, cfg, obs_dim: int, low, high) -> None:
 
 
 def make(name: str, cfg, obs_dim: int, out_dim: int, low=None, high=None) -> Parametrisation:
-    if name == "rbf":
-        from jaxmvd.parametrisations.rbf import make_rbf
-        return make_rbf(cfg, out_dim, low, high)
-    if name == "linear":
-        from jaxmvd.parametrisations.linear import make_linear
-        return make_linear(obs_dim, out_dim)
-    if name == "mlp":
-        from jaxmvd.parametrisations.mlp import make_mlp
-        return make_mlp(obs_dim, out_dim, tuple(cfg.hidden), cfg.activation)
-    raise ValueError(f"unknown parametrisation {name!r}; allowed: {', '.join(PARAMETRISATIONS)}")
+    return _module(name).make(cfg, obs_dim, out_dim, low, high)
 
 
 def num_params(name: str, cfg, obs_dim: int, out_dim: int) -> int:
     """Parameters of one run's `name` parametrisation (the memory check counts them)."""
-    if name == "rbf":
-        return cfg.rbf_per_dim ** obs_dim * out_dim
-    if name == "linear":
-        return (obs_dim + 1) * out_dim
-    sizes = (obs_dim,) + tuple(cfg.hidden) + (out_dim,)
-    return int(sum((m + 1) * n for m, n in zip(sizes[:-1], sizes[1:])))
+    return _module(name).num_params(cfg, obs_dim, out_dim)
 
 
-__all__ = ["PARAMETRISATIONS", "ACTIVATIONS", "MAX_RBF_FEATURES", "Parametrisation", "make",
+__all__ = ["REGISTRY", "ACTIVATIONS", "MAX_RBF_FEATURES", "Parametrisation", "names", "make",
            "check", "num_params"]

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxmvd.parametrisations import Parametrisation
+from jaxmvd.parametrisations.base import Parametrisation
+
+
+def num_params(cfg, obs_dim: int, out_dim: int) -> int:
+    return (obs_dim + 1) * out_dim
+
+
+def make(cfg, obs_dim, out_dim, low=None, high=None) -> Parametrisation:
+    return make_linear(obs_dim, out_dim)
 
 
 def make_linear(obs_dim, out_dim) -> Parametrisation:
@@ -15,4 +23,4 @@ def make_linear(obs_dim, out_dim) -> Parametrisation:
     def apply(p, obs):
         return obs @ p["w"] + p["b"]
 
-    return Parametrisation("linear", init, apply, (obs_dim + 1) * out_dim)
+    return Parametrisation("linear", init, apply, num_params(None, obs_dim, out_dim))

@@ -11,13 +11,31 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxmvd.parametrisations import Parametrisation
+from jaxmvd.parametrisations.base import Parametrisation
 
 _ACT = {"tanh": jnp.tanh, "relu": jax.nn.relu}
+ACTIVATIONS = tuple(_ACT)
+
+
+def _sizes(obs_dim, out_dim, hidden) -> tuple:
+    return (obs_dim,) + tuple(hidden) + (out_dim,)
+
+
+def _count(sizes) -> int:
+    """The weights and biases of the layers between `sizes`."""
+    return int(sum((m + 1) * n for m, n in zip(sizes[:-1], sizes[1:])))
+
+
+def num_params(cfg, obs_dim: int, out_dim: int) -> int:
+    return _count(_sizes(obs_dim, out_dim, cfg.hidden))
+
+
+def make(cfg, obs_dim, out_dim, low=None, high=None) -> Parametrisation:
+    return make_mlp(obs_dim, out_dim, tuple(cfg.hidden), cfg.activation)
 
 
 def make_mlp(obs_dim, out_dim, hidden, activation) -> Parametrisation:
-    sizes = (obs_dim,) + tuple(hidden) + (out_dim,)
+    sizes = _sizes(obs_dim, out_dim, hidden)
     act = _ACT[activation]
 
     def init(key):
@@ -36,5 +54,4 @@ def make_mlp(obs_dim, out_dim, hidden, activation) -> Parametrisation:
         w, b = layers[-1]
         return x @ w + b
 
-    n = sum((m + 1) * k for m, k in zip(sizes[:-1], sizes[1:]))
-    return Parametrisation("mlp", init, apply, int(n))
+    return Parametrisation("mlp", init, apply, _count(sizes))

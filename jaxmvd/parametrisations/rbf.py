@@ -8,7 +8,15 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from jaxmvd.features import RBF
-from jaxmvd.parametrisations import Parametrisation
+from jaxmvd.parametrisations.base import Parametrisation
+
+
+def num_params(cfg, obs_dim: int, out_dim: int) -> int:
+    return cfg.rbf_per_dim ** obs_dim * out_dim
+
+
+def make(cfg, obs_dim, out_dim, low=None, high=None) -> Parametrisation:
+    return make_rbf(cfg, out_dim, low, high)
 
 
 def make_rbf(cfg, out_dim, low, high) -> Parametrisation:
@@ -27,4 +35,4 @@ def make_rbf(cfg, out_dim, low, high) -> Parametrisation:
     def apply(w, obs):
         return features(obs) @ w
 
-    return Parametrisation("rbf", init, apply, rbf.num_features * out_dim)
+    return Parametrisation("rbf", init, apply, num_params(cfg, rbf.dim, out_dim))

@@ -1,7 +1,7 @@
 """The paper's actor-critic (`algorithm="ac"`), its factorised fast path: Algorithms 1 and 2.
 
 Policy pi(a|s) = N(mu = theta . phi(s), sigma^2), critic V(s) = eta . phi(s), phi the RBF
-features (`jaxmvd.features`), one action, SGD. `_Run` is the per-run program the executor
+features (`jaxmvd.features`), one action, SGD. `FastAC` is the per-run program the executor
 (`jaxmvd.trainer`) vmaps over runs and scans over epochs: an episode is a `lax.while_loop` over
 blocks of BLOCK steps (a `lax.scan` each), which stops once every lane's episode has terminated;
 the executed action and the MVD's branch actions (+ and - for the mean, and M and N for a learned
@@ -10,10 +10,12 @@ code, the branches are a second one from the executed step's next state); a step
 updates are buffered (`BufferedWeights`) and written into the weights once per block.
 
 Parametrisations other than rbf, optimisers other than sgd and several actions take the general
-form of the same algorithm (`jaxmvd.algorithms.ac_general.GeneralRun`), which `tests/
+form of the same algorithm (`jaxmvd.algorithms.general_ac.GeneralAC`), which `tests/
 test_general.py` checks equal to this one on the paper's settings.
 """
 from __future__ import annotations
+
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -21,10 +23,11 @@ import numpy as np
 
 from jaxmvd import diagnostics
 from jaxmvd import estimators as est
+from jaxmvd.algorithms.base import Runner
 from jaxmvd.buffered import BufferedWeights
-from jaxmvd.config import Config
 from jaxmvd.features import RBF
-from jaxmvd.trainer import _env_spec, _learns_sigma, _sigma, within_bound
+from jaxmvd.result import within_bound
+from jaxmvd.schedule import learns_sigma, sigma as scheduled_sigma
 
 # The weight tensors' last axis is zero-padded to a multiple of LANE floats (see features.py).
 LANE = 8
@@ -48,23 +51,51 @@ def _step_size(lr, signal, phi_norm, max_grad_norm):
                           signal * max_grad_norm / jnp.maximum(norm, 1e-30))
 
 
-class _Run:
-    """The per-run computation, closed over the static set-up (env, features, sizes)."""
+class Carry(NamedTuple):
+    """What an epoch carries: the weights theta and eta (RBF layout, padded), log sigma (the
+    learned parameter; passed through unused when sigma follows a schedule) and, under probe
+    "mixed", the previous episode's last State (else None)."""
+    theta: Any
+    eta: Any
+    log_sigma: Any
+    last: Any = None
 
-    def __init__(self, cfg: Config, env):
-        self.env = env
-        self.low, self.high, self.length = _env_spec(env, cfg)
+
+class StepCarry(NamedTuple):
+    """What a step carries: theta and eta as one `BufferedWeights` w, the State s_t, its RBF
+    factors g, mu = theta . phi(s_t), v = V_eta(s_t), sigma, alive (1 until the episode ends)
+    and the return so far."""
+    w: Any
+    state: Any
+    g: Any
+    mu: Any
+    v: Any
+    sigma: Any
+    alive: Any
+    ret: Any
+
+
+class BlockCarry(NamedTuple):
+    """What the episode's loop over blocks carries: the block index b, the weights written
+    after each block, and the step's carry without its buffer."""
+    b: Any
+    theta: Any
+    eta: Any
+    state: Any
+    g: Any
+    mu: Any
+    v: Any
+    sigma: Any
+    alive: Any
+    ret: Any
+
+
+class FastAC(Runner):
+    """The paper's actor-critic on the fast path, closed over the static set-up (env, features,
+    sizes)."""
 
     def rbf(self, cfg):
         return RBF(self.low, self.high, cfg.rbf_per_dim, cfg.rbf_width, lane=LANE)
-
-    def continuation(self, cfg, done, t):
-        """1 where V(s') bootstraps: 0 at a true termination, and at the time limit unless
-        bootstrap_on_truncation."""
-        keep = 1.0 - done
-        if not cfg.bootstrap_on_truncation:
-            keep = keep * (t < self.length - 1)
-        return keep
 
     def branch_continuation(self, cfg, done, t):
         """The continuation of a branch's V(s'+-). From s_t (mvd_branch_state "current") it is
@@ -113,7 +144,7 @@ class _Run:
         w, state, g, mu, v, sigma, alive, ret = carry
         t, slot, eps, noise, std_noise = xs     # the step's random numbers, drawn up front
         alive = alive * (t < self.length)       # steps that pad the last block do nothing
-        e, learn = est.get(cfg.estimator), _learns_sigma(cfg)
+        e, learn = est.get(cfg.estimator), learns_sigma(cfg)
         phi_norm = rbf.norm(g)                  # grad_theta g(s_t) = grad_eta V(s_t) = phi(s_t)
 
         # Sample action a_t from pi; for MVD also compute a+, a- with a common random number
@@ -177,7 +208,7 @@ class _Run:
             nxt = jax.tree.map(lambda n, s: jnp.where(alive > 0, n, s), nxt, state)
         ret = ret + alive * nxt.reward
         alive = alive * (1.0 - nxt.done)        # a terminated episode stops learning
-        return (w, nxt, g_next[0], mu, v, sigma, alive, ret), None
+        return StepCarry(w, nxt, g_next[0], mu, v, sigma, alive, ret), None
 
     def episode(self, cfg, rbf, sigma, theta, eta, state, key):
         """for t in episode length: the steps, in blocks of BLOCK whose updates are buffered.
@@ -194,31 +225,32 @@ class _Run:
         mean_noise = std_noise = None           # sigma's from fold_in(step key, 2)
         if e.mean.noise:
             mean_noise = jax.vmap(lambda k: e.mean.noise(k, ()))(k_mvd)
-        if _learns_sigma(cfg) and e.std.noise:
+        if learns_sigma(cfg) and e.std.noise:
             std_noise = jax.vmap(lambda k: e.std.noise(jax.random.fold_in(k, 2), ()))(k_step)
         xs = jax.tree.map(lambda x: x.reshape((blocks, BLOCK) + x.shape[1:]),
                           (t, t % BLOCK, eps, mean_noise, std_noise))
 
-        def block(carry):
-            b, theta, eta, *rest = carry
-            w = BufferedWeights.start((theta, eta), rbf, BLOCK)
-            block_xs = jax.tree.map(lambda x: jax.lax.dynamic_index_in_dim(x, b, keepdims=False),
-                                    xs)
-            carry, _ = jax.lax.scan(lambda c, x: self.step(cfg, rbf, sigma, c, x),
-                                    (w, *rest), block_xs)
-            w, *rest = carry
-            return (b + 1, *w.flush(rbf), *rest)
+        def block(c: BlockCarry) -> BlockCarry:
+            w = BufferedWeights.start((c.theta, c.eta), rbf, BLOCK)
+            block_xs = jax.tree.map(lambda x: jax.lax.dynamic_index_in_dim(x, c.b,
+                                                                           keepdims=False), xs)
+            s, _ = jax.lax.scan(lambda sc, x: self.step(cfg, rbf, sigma, sc, x),
+                                StepCarry(w, c.state, c.g, c.mu, c.v, c.sigma, c.alive, c.ret),
+                                block_xs)
+            theta, eta = s.w.flush(rbf)
+            return BlockCarry(c.b + 1, theta, eta, s.state, s.g, s.mu, s.v, s.sigma, s.alive,
+                              s.ret)
 
-        def running(carry):                     # stop once the episode has terminated
-            b, *_, alive, _ = carry
-            return (b < blocks) & (alive > 0)
+        def running(c: BlockCarry):             # stop once the episode has terminated
+            return (c.b < blocks) & (c.alive > 0)
 
         zero = jnp.zeros((), jnp.float32)
         g = rbf.factors(state.obs)
-        init = (0, theta, eta, state, g, rbf.dot(theta, g), rbf.dot(eta, g), sigma, zero + 1.0,
-                zero)
-        _, theta, eta, last, _, _, _, sigma, _, ret = jax.lax.while_loop(running, block, init)
-        return theta, eta, sigma, ret, last  # last: the State the episode ended in (probe "mixed")
+        init = BlockCarry(0, theta, eta, state, g, rbf.dot(theta, g), rbf.dot(eta, g), sigma,
+                          zero + 1.0, zero)
+        end = jax.lax.while_loop(running, block, init)
+        # end.state: the State the episode ended in (probe "mixed")
+        return end.theta, end.eta, end.sigma, end.ret, end.state
 
     def probe(self, cfg, rbf, theta, eta, state, sigma, key, origin=None):
         """Variance (ddof=1) of grad_variance_samples estimates of dJ/dmu at `state`, nothing
@@ -240,7 +272,7 @@ class _Run:
         # leaves c out), and their SNR |mean| / std (the same for the signal: a scale)
         extra = dict(unbiased_grad_variance=jnp.var(draws, ddof=1),
                      grad_snr=diagnostics.snr(draws))
-        if not _learns_sigma(cfg):
+        if not learns_sigma(cfg):
             return mean_var, None, extra
         keys = jax.random.split(jax.random.fold_in(key, n), n)
         draws = jax.vmap(lambda k: est.gaussian_std_grad(
@@ -266,30 +298,30 @@ class _Run:
         """(N, F) NumPy: the lanes' weights without the padding."""
         return np.asarray(self.rbf(cfg).unpad(theta))
 
-    def initial_carry(self, cfg, log_sigma, run_keys):
-        """What `epoch` carries: (theta, eta, log sigma), and under probe "mixed" the previous
-        episode's last State (a placeholder before the first epoch, which uses its own s_0).
-        The weights start at zero."""
+    def final_weights(self, carry: Carry):
+        return carry.theta, carry.eta
+
+    def initial_carry(self, cfg, log_sigma, run_keys) -> Carry:
+        """The weights at zero, log sigma, and under probe "mixed" a placeholder for the last
+        State (the first epoch uses its own s_0)."""
         theta = eta = np.zeros((len(run_keys),) + self.rbf(cfg).shape, np.float32)
         if cfg.probe == "mixed":
-            return theta, eta, log_sigma, jax.vmap(self.env.reset)(run_keys)
-        return theta, eta, log_sigma
+            return Carry(theta, eta, log_sigma, jax.vmap(self.env.reset)(run_keys))
+        return Carry(theta, eta, log_sigma)
 
     def epoch(self, cfg, run_key, carry, i):
         """for i in epochs: initialise s_0; run the episode; evaluate the policy.
 
-        carry: `initial_carry`'s theta, eta, log sigma (the learned parameter; passed through
-        unused when sigma follows a schedule) and, under probe "mixed", the previous episode's
-        last State."""
-        theta, eta, log_sigma, *last = carry
+        carry: a `Carry` (`initial_carry`'s)."""
+        theta, eta, log_sigma = carry.theta, carry.eta, carry.log_sigma
         rbf = self.rbf(cfg)
-        learn = _learns_sigma(cfg)
-        sigma = jnp.exp(log_sigma) if learn else _sigma(cfg, i)
+        learn = learns_sigma(cfg)
+        sigma = jnp.exp(log_sigma) if learn else scheduled_sigma(cfg, i)
         k_reset, k_probe, k_steps, k_eval = jax.random.split(jax.random.fold_in(run_key, i), 4)
         state = self.env.reset(k_reset)
         origin = None                           # probe "frozen": the env stepped from s_0
         if cfg.probe == "mixed":                # from the previous episode's last state
-            origin = jax.tree.map(lambda s0, s: jnp.where(i == 0, s0, s), state, last[0])
+            origin = jax.tree.map(lambda s0, s: jnp.where(i == 0, s0, s), state, carry.last)
         grad_var, sigma_grad_var, probe_extra = self.probe(cfg, rbf, theta, eta, state, sigma,
                                                            k_probe, origin)
         theta, eta, sigma_end, ret, final = self.episode(cfg, rbf, sigma, theta, eta, state,
@@ -303,27 +335,7 @@ class _Run:
         if learn:
             log_sigma = jnp.log(sigma_end)
             out.update(finite=finite & within_bound(log_sigma), sigma_grad_variance=sigma_grad_var)
-        return (theta, eta, log_sigma) + ((final,) if cfg.probe == "mixed" else ()), out
+        return Carry(theta, eta, log_sigma, final if cfg.probe == "mixed" else None), out
 
-    def chunk(self, cfg, lane_values, run_keys, carry, epoch_ids):
-        """Epochs `epoch_ids` for every lane (the leading axis of lane_values' arrays, run_keys
-        and every leaf of carry, `initial_carry`'s). A lane is one run; lane_values maps Config
-        leaf names to one value per lane (a sweep's points), the other leaves are cfg's."""
-        def one(values, run_key, c):
-            lane_cfg = cfg.replace(**values) if values else cfg
-            return jax.lax.scan(lambda c, i: self.epoch(lane_cfg, run_key, c, i), c, epoch_ids)
-        return jax.vmap(one)(lane_values, run_keys, carry)
 
-    def grouped_chunk(self, groups, cfg, lane_values, run_keys, carry, epoch_ids):
-        """`chunk` for `groups` groups of lanes one after the other (a `lax.map` over groups of
-        a vmapped chunk): each group's weights stay in the CPU's cache for the whole chunk,
-        where one vmap over hundreds of lanes would stream every lane's weights from memory at
-        every step (Pendulum, paper preset: 0.26 ms per run-epoch at 15 lanes a device, 0.37
-        at 150). groups == 1 is the plain vmap."""
-        if groups == 1:
-            return self.chunk(cfg, lane_values, run_keys, carry, epoch_ids)
-        split = lambda x: x.reshape((groups, -1) + x.shape[1:])  # noqa: E731
-        merge = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
-        out = jax.lax.map(lambda xs: self.chunk(cfg, *xs, epoch_ids),
-                          jax.tree.map(split, (lane_values, run_keys, carry)))
-        return jax.tree.map(merge, out)
+__all__ = ["FastAC", "Carry", "LANE", "BLOCK"]

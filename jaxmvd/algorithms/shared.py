@@ -1,0 +1,159 @@
+"""What the algorithms on parametrised nets share (`general_ac.GeneralAC`, `a2c.A2C`): the nets,
+their parameters and optimiser states, Q-hat, the gradient-variance probe, the evaluation
+episode and the exact gradient of the gradient-truth diagnostics.
+
+The functions take the runner `run` (a `jaxmvd.algorithms.Runner` with `obs_dim` and
+`action_dim` set, see `dims`) for its env, its episode length and its `continuation`.
+"""
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.flatten_util  # noqa: F401  (jax.flatten_util.ravel_pytree)
+import jax.numpy as jnp
+import numpy as np
+
+from jaxmvd import diagnostics
+from jaxmvd import estimators as est
+from jaxmvd import optim, parametrisations
+from jaxmvd.schedule import learns_sigma
+
+# The parameters' initial key is fold_in(run key, INIT_STREAM), a stream no epoch uses.
+INIT_STREAM = 2**32 - 1
+
+
+class Params(NamedTuple):
+    """One run's learned parameters and their optimiser states: the actor's theta, the critic's
+    eta, log sigma (D,) (the learned parameter; unused when sigma follows a schedule)."""
+    theta: Any
+    eta: Any
+    actor_state: Any
+    critic_state: Any
+    log_sigma: Any
+    sigma_state: Any
+
+
+def dims(env) -> tuple:
+    """(observation size, action size) of env."""
+    return int(env.observation_size), int(env.action_size)
+
+
+def has_exact_gradient(cfg, env, length) -> bool:
+    """Whether the gradient-truth diagnostics run (decided at set-up): the "linear" policy
+    mu(s) = K s + b on an env with `exact_gradient(K, b, sigma, gamma)` (envs.lqr.LQR), trained
+    over the env's whole horizon (episode_length = its max_episode_steps)."""
+    base = getattr(env, "unwrapped", env)
+    return (cfg.policy == "linear" and callable(getattr(base, "exact_gradient", None))
+            and length == getattr(base, "max_episode_steps", None))
+
+
+def nets(run, cfg) -> tuple:
+    """(actor, critic): the policy's mean (D outputs) and the critic (1 output)."""
+    make = parametrisations.make
+    return (make(cfg.policy, cfg, run.obs_dim, run.action_dim, run.low, run.high),
+            make(cfg.critic, cfg, run.obs_dim, 1, run.low, run.high))
+
+
+def optimisers(cfg) -> tuple:
+    """(actor's, critic's) optax transformations without their learning rate."""
+    return (optim.transform(cfg.actor_optimizer, cfg.max_grad_norm),
+            optim.transform(cfg.critic_optimizer, cfg.max_grad_norm))
+
+
+def feature_count(run, cfg) -> int:
+    """The policy's parameters per run (the Result's env_info num_features)."""
+    return nets(run, cfg)[0].num_params
+
+
+def flat_weights(params) -> np.ndarray:
+    """(N, P) NumPy: each lane's parameters flattened."""
+    flat = jax.vmap(lambda p: jax.flatten_util.ravel_pytree(p)[0])(params)
+    return np.asarray(flat)
+
+
+def initial_params(run, cfg, log_sigma, run_keys) -> Params:
+    """Every lane's parameters from fold_in(run key, INIT_STREAM), their optimiser states, and
+    log sigma (N,) broadcast to (N, D)."""
+    actor, critic = nets(run, cfg)
+    a_tx, c_tx = optimisers(cfg)
+    keys = jax.vmap(lambda k: jax.random.split(jax.random.fold_in(k, INIT_STREAM)))(run_keys)
+    theta = jax.vmap(actor.init)(keys[:, 0])
+    eta = jax.vmap(critic.init)(keys[:, 1])
+    log_sigma = jnp.broadcast_to(jnp.asarray(log_sigma)[:, None],
+                                 (len(run_keys), run.action_dim))
+    return Params(theta, eta, jax.vmap(a_tx.init)(theta), jax.vmap(c_tx.init)(eta), log_sigma,
+                  jax.vmap(a_tx.init)(log_sigma))
+
+
+def shape_action(run, x):
+    """(D,) -> the Result's shape: a scalar when D = 1 (as the fast path's), else (D,)."""
+    return x[0] if run.action_dim == 1 else x
+
+
+def actor_scale(cfg, sigma):
+    """1, or 1/c for MVD when mvd_constant=False (the authors' code omits c)."""
+    constant = est.get(cfg.estimator).constant
+    if constant is not None and not cfg.mvd_constant:
+        return 1.0 / constant(sigma)
+    return 1.0
+
+
+def value_fn(critic, eta):
+    return lambda obs: critic.apply(eta, obs)[0]
+
+
+def q_fn(run, cfg, value, state, t):
+    """a -> Q(s, a) = r + gamma V(s'): one env step from `state` plus bootstrap."""
+    def q(a):
+        nxt = run.env.step(state, jnp.reshape(a, (run.action_dim,)))
+        return nxt.reward + cfg.gamma * run.continuation(cfg, nxt.done, t) * value(nxt.obs)
+    return q
+
+
+def probe(run, cfg, nets, theta, eta, state, sigma, key, origin=None):
+    """Per action coordinate, the variance (ddof=1) of grad_variance_samples estimates of
+    dJ/dmu at `state` (and of dJ/dsigma when sigma is learned), nothing updated."""
+    actor, critic = nets
+    mu, v = actor.apply(theta, state.obs), critic.apply(eta, state.obs)[0]
+    q = q_fn(run, cfg, value_fn(critic, eta), state if origin is None else origin, 0)
+    n = cfg.grad_variance_samples
+    keys = jax.random.split(key, n)
+    draws = jax.vmap(lambda k: est.gaussian_mean_grad(cfg.estimator, q, mu, sigma, k,
+                                                      baseline=v))(keys)  # (n, D), unbiased
+    mean_var = jnp.var(draws * actor_scale(cfg, sigma), axis=0, ddof=1)
+    # as the fast path's: the unbiased estimates' variance (summed over the coordinates)
+    # and their SNR, ||mean|| / sqrt(tr Cov) (= |mean| / std for one action)
+    extra = dict(unbiased_grad_variance=jnp.sum(jnp.var(draws, axis=0, ddof=1)),
+                 grad_snr=diagnostics.snr_norm(draws))
+    if not learns_sigma(cfg):
+        return mean_var, None, extra
+    keys = jax.random.split(jax.random.fold_in(key, n), n)
+    draws = jax.vmap(lambda k: est.gaussian_std_grad(cfg.estimator, q, mu, sigma, k,
+                                                     baseline=v))(keys)
+    return mean_var, jnp.var(draws, axis=0, ddof=1), extra
+
+
+def true_gradient(run, cfg, theta, sigma):
+    """The exact (dJ/dK, dJ/db) of the linear policy theta = {w = K', b} at sigma
+    (`env.exact_gradient`), in theta's layout."""
+    base = getattr(run.env, "unwrapped", run.env)
+    dK, db, _ = base.exact_gradient(theta["w"].T, theta["b"], sigma, cfg.gamma)
+    return dict(w=dK.T, b=db)
+
+
+def evaluate(run, actor, theta, key):
+    """One episode with the mean action mu(s) ("Evaluate policy")."""
+    def body(c):
+        t, state, alive, ret = c
+        nxt = run.env.step(state, actor.apply(theta, state.obs))
+        return t + 1, nxt, alive * (1.0 - nxt.done), ret + alive * nxt.reward
+    zero = jnp.zeros((), jnp.float32)
+    _, _, _, ret = jax.lax.while_loop(lambda c: (c[0] < run.length) & (c[2] > 0), body,
+                                      (0, run.env.reset(key), zero + 1.0, zero))
+    return ret
+
+
+__all__ = ["Params", "INIT_STREAM", "dims", "has_exact_gradient", "nets", "optimisers",
+           "feature_count", "flat_weights", "initial_params", "shape_action", "actor_scale",
+           "value_fn", "q_fn", "probe", "true_gradient", "evaluate"]

@@ -1,0 +1,30 @@
+"""One-line checks of a Config value (ValueError naming the value and what is allowed), shared by
+`Config.validate` and the algorithms' own `validate`."""
+from __future__ import annotations
+
+import math
+
+import jax
+
+
+def check_int(name, value, lo):
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+        raise ValueError(f"{name}={value!r} must be an integer >= {lo}")
+
+
+def check_real(name, value, lo=None, hi=None, lo_open=True):
+    if isinstance(value, jax.core.Tracer):
+        return
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}={value!r} must be a number") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{name}={value!r} must be finite")
+    if lo is not None and (x <= lo if lo_open else x < lo):
+        raise ValueError(f"{name}={value!r} must be {'>' if lo_open else '>='} {lo}")
+    if hi is not None and x > hi:
+        raise ValueError(f"{name}={value!r} must be <= {hi}")
+
+
+__all__ = ["check_int", "check_real"]
