@@ -110,7 +110,7 @@ def main(argv=None) -> None:
     import jax
 
     import jaxmvd
-    import jaxmvd.algorithms.ac
+    import jaxmvd.algorithms.fast_ac
     from jaxmvd import Config, train
 
     cfg = Config.paper(args.env, args.estimator, epochs=2)
@@ -122,7 +122,7 @@ def main(argv=None) -> None:
     comps, entry = parse_hlo(files[-1].read_text())
     length = result.env_info["episode_length"]
     root = tree(comps, entry)
-    blocks = -(-length // jaxmvd.algorithms.ac.BLOCK)
+    blocks = -(-length // jaxmvd.algorithms.fast_ac.BLOCK)
 
     def walk(row):
         yield row
@@ -152,7 +152,7 @@ def main(argv=None) -> None:
         elif c["label"].startswith("training block"):
             per["training blocks (flush, loop)"] += blocks * own
             for s in c["children"]:
-                per["training steps"] += blocks * jaxmvd.algorithms.ac.BLOCK * (
+                per["training steps"] += blocks * jaxmvd.algorithms.fast_ac.BLOCK * (
                     sum(s["counts"].values()) + s.get("cond_thunks", 0))
         else:
             per[c["label"]] += own

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxmvd import Config, train
-from jaxmvd.trainer import DIVERGENCE_BOUND, within_bound
+from jaxmvd.result import DIVERGENCE_BOUND, within_bound
 from tests.point_mass import PointMass
 
 

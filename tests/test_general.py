@@ -18,15 +18,17 @@ import pytest
 import envs
 from jaxmvd import Config, train
 from jaxmvd import parametrisations
-from jaxmvd.algorithms import ac_general as general
-from jaxmvd.trainer import execute, _general_spec, make_result, run_keys
+from jaxmvd import optim
+from jaxmvd.algorithms.general_ac import GeneralAC
+from jaxmvd.spec import env_spec
+from jaxmvd.trainer import execute, make_result, run_keys
 from tests.point_mass import PointMass
 
 
 def train_general(cfg, key, env=None):
     """train(cfg, key) forced onto the general path (whatever the config)."""
     env = env or envs.make(cfg.env)
-    runner = general.GeneralRun(cfg, env, _general_spec(env, cfg))
+    runner = GeneralAC(cfg, env, env_spec(env, cfg))
     keys = run_keys(key, cfg.num_seeds, cfg.num_repeats)
     outs, theta, eta, timings = execute(cfg, keys, env, runner)
     return make_result(cfg, outs, theta, eta, timings, runner, env)
@@ -66,10 +68,10 @@ def test_sgd_transform_is_optax_sgd_and_adam_is_optax_adam():
                       ("rmsprop", optax.rmsprop(0.1, eps=1e-8))):
         for clip in (None, 1.0):
             ref_tx = ref if clip is None else optax.chain(optax.clip_by_global_norm(clip), ref)
-            tx = general.transform(name, clip)
+            tx = optim.transform(name, clip)
             p, st, rp, rst = params, tx.init(params), params, ref_tx.init(params)
             for _ in range(3):
-                p, st = general.ascend(tx, 0.1, p, st, ascent)
+                p, st = optim.ascend(tx, 0.1, p, st, ascent)
                 upd, rst = ref_tx.update(jax.tree.map(jnp.negative, ascent), rst, rp)
                 rp = optax.apply_updates(rp, upd)
             np.testing.assert_allclose(p["w"], rp["w"], rtol=1e-5, err_msg=f"{name} clip={clip}")

@@ -7,7 +7,7 @@ import pytest
 
 import envs
 from jaxmvd import Config, diagnostics, train
-from jaxmvd.algorithms.ac_general import has_exact_gradient
+from jaxmvd.algorithms.shared import has_exact_gradient
 from tests.point_mass import Env, State
 
 TRUTH = ("grad_cosine", "grad_rel_error", "probe_cosine", "probe_rel_error", "grad_snr_norm")

@@ -33,7 +33,7 @@ def test_result_sigma_is_the_schedule_when_not_learned():
     e = np.arange(SMALL.epochs) / (SMALL.epochs - 1)
     std = run(SMALL)
     np.testing.assert_allclose(std.sigma, np.broadcast_to(0.5 - 0.4 * e, (2, 1, 4)), rtol=1e-6)
-    from jaxmvd.trainer import _sigma  # what Result.sigma reports for the "variance" schedule
+    from jaxmvd.schedule import sigma as _sigma  # what Result.sigma reports for the "variance" schedule
     np.testing.assert_allclose([float(_sigma(SMALL.replace(sigma_schedule="variance"), i))
                                 for i in range(4)], np.sqrt(0.25 - 0.24 * e), rtol=1e-6)
     assert std.sigma_grad_variance is None and "sigma_grad_variance_median" not in std.summary()

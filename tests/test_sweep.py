@@ -18,6 +18,7 @@ import pytest
 import envs  # noqa: F401  (first: it silences the line mujoco prints when brax is imported)
 from jaxmvd import Config, SweepResult, sweep, train
 from jaxmvd import trainer
+from jaxmvd.result import TRUTH_FIELDS, Result
 
 ROOT = Path(__file__).resolve().parents[1]
 # 2 seeds x 1 repeat x 3 epochs of 30 steps, 4^3 features: a compile of a few seconds.
@@ -44,9 +45,8 @@ def test_grid_shapes_and_axes():
     assert g.actor_weights.shape == (2, 2, 2, 2, 1, 4**3)
     # every Result array, less sigma_grad_variance (sigma is not learned here: None in Result),
     # the general path's per-action variance and the gradient truth (no exact gradient here)
-    assert set(g.arrays) == set(trainer.Result.__dataclass_fields__) - {
-        "config", "timings", "env_info", "sigma_grad_variance", "grad_variance_per_action",
-        "env_steps", *trainer.TRUTH_FIELDS}
+    assert set(g.arrays) == set(Result.array_fields()) - {
+        "sigma_grad_variance", "grad_variance_per_action", "env_steps", *TRUTH_FIELDS}
     assert g.sigma.shape == g.returns.shape
     assert g.timings["computations"] == 2
     assert np.all(np.isfinite(g.returns))

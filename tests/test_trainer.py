@@ -450,8 +450,7 @@ def test_env_without_bounds_or_limit_raises():
 def test_env_with_two_actions_takes_the_general_path_and_zero_actions_raise():
     """D > 1 actions train on the general path (tests/test_general.py trains a 2-D point mass);
     an env with no action is a one-line error."""
-    from jaxmvd.algorithms.ac_general import GeneralRun
-    from jaxmvd.trainer import make_runner
+    from jaxmvd.algorithms import GeneralAC, make_runner
 
     class Actions(Delegating):
         size = 2
@@ -461,7 +460,7 @@ def test_env_with_two_actions_takes_the_general_path_and_zero_actions_raise():
             return self.size
 
     env = Actions(envs.make("pendulum"))
-    assert isinstance(make_runner(SMALL, env), GeneralRun)
+    assert type(make_runner(SMALL, env)) is GeneralAC
     env.size = 0
     with pytest.raises(ValueError, match="action_size=0"):
         train(SMALL, jax.random.key(0), env=env)
