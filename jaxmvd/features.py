@@ -99,13 +99,13 @@ class RBF:
         """(w . phi(s_1), ..., w . phi(s_k)) for factors gs of shape (k, d, m), in one pass over w.
 
         The first axis is contracted first: measured on the CPU, that is faster than starting
-        from the last (12.9 against 15.6 ms per epoch of Pendulum MVD, 30 runs).
+        from the last (see benchmarks/results/HISTORY.md).
         """
         first, *rest = self._per_axis(gs)
         if gs.shape[0] == 1 and self.dim >= 3:
             # One state and slabs w[a] of n^(d-2) m entries: an unrolled sum of the slabs is
-            # faster on the CPU than a batched matrix-vector product (Pendulum MVD 7.46 -> 6.97
-            # ms per epoch, 30 runs); for d = 2 (MountainCar) it is slower (18.6 -> 20.4).
+            # faster on the CPU than a batched matrix-vector product for d >= 3 (Pendulum), slower
+            # for d = 2 (MountainCar), as measured (see benchmarks/results/HISTORY.md).
             out = sum(w[a] * first[0, a] for a in range(self.per_dim))[None]
         else:
             out = jnp.einsum("a...,ka->k...", w, first)

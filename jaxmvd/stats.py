@@ -14,7 +14,7 @@ def t_ci95(samples: np.ndarray, axis: int = 0):
 
     The half-width is NaN where fewer than two finite samples remain.
     """
-    from scipy import stats as _scipy_stats  # here, not at import: `import jaxmvd` 0.2 s faster
+    from scipy import stats as _scipy_stats  # here, not at import: `import jaxmvd` faster
 
     x = np.asarray(samples, np.float64)
     n = np.sum(np.isfinite(x), axis=axis)

@@ -1,4 +1,4 @@
-"""The general actor-critic path (`jaxmvd.algorithms.ac_general`): parametrisations, optax optimisers, D > 1.
+"""The general actor-critic path (`jaxmvd.algorithms.general_ac`): parametrisations, optax optimisers, D > 1.
 
 The general path with policy = critic = "rbf" and sgd must be the fast factorised path (the same
 updates through jax.vjp of the dense features instead of the factorised ones): equal to float

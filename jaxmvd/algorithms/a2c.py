@@ -36,7 +36,7 @@ episodes continue across updates and epochs), `eval_returns` one episode of the 
 the epoch. `Result.env_steps` counts every env step of training, the branches' included:
 E T (1 + K H) per update, K the branch actions per step (2D for MVD, 4D with a learned sigma; 1
 for pathwise's differentiated step), so that SF and MVD compare at equal simulation budgets
-(`epochs_for_budget`). The variance probe is the general path's (`GeneralRun.probe`: one-step
+(`epochs_for_budget`). The variance probe is the general path's (`shared.probe`: one-step
 Q-hat, nothing updated) at each env's state at the epoch's start, averaged over the E states.
 On an env with an exact gradient (the LQRs, linear policy, episode length = horizon)
 `grad_cosine` is the cosine of the epoch's first update direction (the actor's batch-mean ascent

@@ -24,6 +24,7 @@ import numpy as np
 from jaxmvd import diagnostics
 from jaxmvd import estimators as est
 from jaxmvd.algorithms.base import Runner
+from jaxmvd.algorithms.shared import actor_scale
 from jaxmvd.buffered import BufferedWeights
 from jaxmvd.features import RBF
 from jaxmvd.result import within_bound
@@ -106,13 +107,6 @@ class FastAC(Runner):
             return 1.0 - done
         return self.continuation(cfg, done, t)
 
-    def actor_scale(self, cfg, sigma):
-        """1, or 1/c for MVD when mvd_constant=False (the authors' code omits c)."""
-        constant = est.get(cfg.estimator).constant
-        if constant is not None and not cfg.mvd_constant:
-            return 1.0 / constant(sigma)
-        return 1.0
-
     def q_hat(self, cfg, rbf, value, state, t, continuation=None):
         """a -> Q(s_t, a) = r + gamma V(s'): one env step from `state` plus bootstrap, where
         value(g') = V(s') for the RBF factors g' of s' (continuation: default the executed
@@ -192,7 +186,7 @@ class FastAC(Runner):
         if learn:                               # the same Q-hat's estimate of dQ/dsigma
             signal_sigma = e.std.signal(est.Values(q[0], q_branch[n_mean:], dq_da, baseline),
                                         mu, sigma, a, std_noise)
-        signal = signal * self.actor_scale(cfg, sigma)
+        signal = signal * actor_scale(cfg, sigma)
         c_theta = _step_size(cfg.actor_lr, alive * signal, phi_norm, cfg.max_grad_norm)
         if learn:  # log sigma <- max(log sigma + lr sigma dQ/dsigma, log sigma_final), as sigma e^c
             c_log_sigma = _step_size(cfg.sigma_lr, alive * sigma * signal_sigma, 1.0,
@@ -267,7 +261,7 @@ class FastAC(Runner):
         keys = jax.random.split(key, n)
         draws = jax.vmap(lambda k: est.gaussian_mean_grad(
             cfg.estimator, q, mu, sigma, k, baseline=v))(keys)   # unbiased dJ/dmu estimates
-        mean_var = jnp.var(draws * self.actor_scale(cfg, sigma), ddof=1)
+        mean_var = jnp.var(draws * actor_scale(cfg, sigma), ddof=1)
         # the unbiased estimates' variance (differs from mean_var by c^2 when the MVD's signal
         # leaves c out), and their SNR |mean| / std (the same for the signal: a scale)
         extra = dict(unbiased_grad_variance=jnp.var(draws, ddof=1),
