@@ -35,12 +35,12 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 import envs
 from jaxmvd import algorithms, backend, distributed
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
-from jaxmvd.result import DIVERGENCE_BOUND, Result  # noqa: F401  (DIVERGENCE_BOUND: see below)
-from jaxmvd.spec import WeightMemoryError, env_spec  # noqa: F401  (WeightMemoryError: below)
-
+from jaxmvd.result import Result
+from jaxmvd.spec import env_spec
 # re-export for the cli helper, removed at merge: cli.py imports DIVERGENCE_BOUND and
-# WeightMemoryError from here (their homes: jaxmvd.result, jaxmvd.spec).
-__cli_reexports__ = (DIVERGENCE_BOUND, WeightMemoryError)
+# WeightMemoryError from here (their homes: jaxmvd.result, jaxmvd.spec)
+from jaxmvd.result import DIVERGENCE_BOUND  # noqa: F401
+from jaxmvd.spec import WeightMemoryError  # noqa: F401
 
 
 def check(cfg: Config, env=None, max_weight_bytes: int = MAX_WEIGHT_BYTES):
@@ -309,6 +309,11 @@ def make_result(cfg: Config, outs: dict, theta, eta, timings: dict, runner,
     """The Result of cfg's runs from the executor's outputs for them (lanes in run order)."""
     s, r = cfg.num_seeds, cfg.num_repeats
     outs = dict(outs)
+    unknown = sorted(set(outs) - set(Result.array_fields()) - {"finite"})
+    if unknown or "finite" not in outs:
+        raise ValueError(f"{type(runner).__name__}.epoch outputs {unknown or 'no finite'}: its "
+                         f"outputs are Result array fields ({', '.join(Result.array_fields())})"
+                         " and 'finite'")
     bad = ~outs.pop("finite")
     base = getattr(env, "unwrapped", env)
     low, high = (None if x is None else x.tolist() for x in (runner.low, runner.high))
@@ -371,3 +376,8 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     outs, theta, eta, timings = execute(cfg, keys, env, runner, devices=devices,
                                          chunk=chunk_epochs, callback=callback)
     return make_result(cfg, outs, theta, eta, timings, runner, env)
+
+
+__all__ = ["train", "check", "run_keys", "clear_compile_cache", "execute", "make_result",
+           "check_call", "warn_if_one_core", "GROUP_LANES", "CPU_COMPILER_OPTIONS", "lane_layout",
+           "layout", "group_lanes", "place_inputs", "fetch_outputs", "chunks"]
