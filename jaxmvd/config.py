@@ -41,114 +41,125 @@ MAX_WEIGHT_BYTES = 8 * 2**30
 class Config:
     """Hyperparameters of one experiment cell; defaults follow the paper's Table 1 and Algorithms.
 
-    env: an `envs.make` name (`envs.NAMES`, or "gymnax:ID" / "brax:ID").
-    estimator: one of `jaxmvd.estimators.ESTIMATORS`.
-    num_seeds x num_repeats independent runs (keys: `fold_in(fold_in(key, seed), repeat)`).
-    epochs: training episodes. episode_length: None = the env's registered time limit.
-    max_grad_norm: None, or clip each actor and critic update to this global norm (optax's
-      clip_by_global_norm, in closed form for the rank-one updates).
-    sigma_init, sigma_final: the policy's standard deviation at the first and last epoch;
-      sigma_schedule "std" anneals sigma linearly per epoch, "variance" anneals sigma^2 linearly.
-      "learn": sigma is a learned, state-independent parameter of each run, stored as log sigma,
-      starting at sigma_init and kept >= sigma_final (the floor); every step ascends
+    Loop sizes and switches are static fields (a new value compiles a new program); the scalar
+    hyperparameters are pytree leaves. Each field's help text is its `metadata["help"]`, listed
+    under "Fields" below and shown by the command line's `--help`. What spans several fields:
+
+    - A learned sigma (sigma_schedule "learn") is a state-independent parameter of each run,
+      stored as log sigma, from sigma_init and kept >= sigma_final; every step ascends
       log sigma <- log sigma + sigma_lr * sigma * [the run's estimate of dQ/dsigma] (clipped by
-      max_grad_norm like the other updates), from the same Q-hat as the mean's update (for
-      MVD, two more branch actions mu + sigma M and mu + sigma N in the same env step). Update
-      order: a step's three updates (critic, mean, sigma) are all computed from the values
-      before the step (a_t, mu(s_t), sigma, the critic before its TD step), except that with
-      critic_first the branches' V(s') use the critic already updated by this step's TD error,
-      for sigma's branches as for the mean's; the new sigma acts from the next step on.
-    sigma_lr: the step size of log sigma (used only by sigma_schedule "learn"; the default 1e-4
-      is what the study's pilot chose in most cells, see docs/study/STUDY.md).
-    rbf_per_dim, rbf_width: RBF centres per observation dimension and kernel width sigma_r.
-    mvd_constant: multiply the MVD update by c = 1/(sqrt(2 pi) sigma), as the paper writes
-      (True), or leave it out as the authors' code does (False: an actor step larger by 1/c).
-      c is the mean's constant only: a learned sigma's MVD step always keeps the 1/sigma of its
-      own (Maxwell, normal) decomposition, so its gradient is unbiased either way.
-    bootstrap_on_truncation: use V(s') when the time limit ends an episode (True), or take it as
-      0 as the authors' code does (False). A true termination always takes V(s') = 0.
-    critic_first: the MVD and pathwise branch values Q(s, a+-) use the critic already updated by
-      this step's TD error (the authors' code) rather than the one before it (Algorithm 2's
-      order). SF's TD error uses the critic before the update either way.
-    grad_variance_samples: estimates of dJ/dmu drawn at each epoch's first state for the
-      variance probe (the paper's Figures 2 and 4); their variance is logged with ddof=1 under
-      either probe (the authors' code uses np.var, ddof=0: a factor 0.9 for 10 samples).
-    mvd_branch_state: where a+ and a- are stepped from, for mvd, mvd-uncoupled and pathwise.
-      "current": from s_t (Algorithm 2). "next": from s_{t+1}, the state the executed action
-      reached (the authors' public code: its branch envs copy the env after `env.step`), still
-      with mu = mu(s_t) and the update still multiplying phi(s_t); the branches bootstrap
-      V(s''+-) unless their own step terminates, as the code's fresh envs never report the time
-      limit. An error for SF, which has no branches.
-    probe: the state of the variance probe. "frozen": every estimate at the epoch's first state
-      s_0 (the paper's description). "mixed": mu and V(s) from s_0, but the env stepped from
-      the previous episode's last state (the authors' public code); the first epoch uses its
-      own s_0. Training is the same under both: the probe updates nothing.
-    policy, critic: the parametrisation of the policy's mean and of the critic
-      (`jaxmvd.parametrisations`): "rbf" (the paper's, linear in the RBF grid), "linear"
-      (weights on the raw observation plus a bias) or "mlp" (`hidden` layer sizes, a tuple,
-      `activation` "tanh" or "relu"). Anything but rbf with sgd for both, or an env with more
-      than one action, trains on the general path (`jaxmvd.algorithms.ac_general`); rbf + sgd with one
-      action on the factorised fast path, the same updates.
-    actor_optimizer, critic_optimizer: "sgd" (the paper's updates), "adam" or "rmsprop"
-      (optax's, without their learning rate: actor_lr and critic_lr scale them and stay
-      leaves, so a sweep over them compiles once); max_grad_norm clips each step first
-      (optax.clip_by_global_norm). A learned sigma's log sigma steps with the actor's
-      optimiser at sigma_lr.
-    algorithm: "ac", the paper's one-sample online actor-critic (an epoch is one training
-      episode), or "a2c", the batched advantage actor-critic of `jaxmvd.algorithms.a2c` (an epoch is
-      ceil(L / rollout_length) updates, L the episode length). The following fields are a2c's
-      only (an "ac" config must leave them at their defaults):
-    num_envs: the envs each run steps side by side (a2c).
-    rollout_length: the steps of each env per update (a2c).
-    gae_lambda: the critic's targets and SF's advantages are GAE(lambda): 0 the one-step TD
-      target, 1 the return to the rollout's end (a2c; a leaf, so a sweep over it compiles once).
-    normalize_advantage: SF's advantages (w - mean) / std over the batch, MVD's differences
-      Q+ - Q- divided by their batch std per coordinate (a2c; a leaf bool).
-    branch_horizon: H, the steps each MVD branch runs under the policy before it bootstraps,
-      the first included (a2c; 1: Q(s, a+-) = r+- + gamma V(s'+-)).
-      The other toggles of variance reduction are the estimator (a baseline: "sf" against
-      "sf-nobaseline"; MVD's coupling: "mvd" against "mvd-uncoupled") and sigma's schedule.
-    switch_estimator, switch_epoch: None, or the estimator used from epoch switch_epoch on
-      (epochs before it use `estimator`; the weights and a learned sigma carry over): the
-      paper's Section 7 "start with a cheap SF, then switch to MVD".
+      max_grad_norm), from the same Q-hat as the mean's update (for MVD, two more branch
+      actions mu + sigma M and mu + sigma N in the same env step). A step's three updates
+      (critic, mean, sigma) are all computed from the values before the step, except that with
+      critic_first the branches' V(s') use the critic already updated by this step's TD error;
+      the new sigma acts from the next step on. The mean's constant c (mvd_constant) never
+      applies to sigma's MVD step, which keeps its own 1/sigma, so it is unbiased either way.
+    - Anything but rbf with sgd for both policy and critic, or an env with more than one action,
+      trains on the general path (`jaxmvd.algorithms.ac_general`); rbf + sgd with one action on
+      the factorised fast path, the same updates. Optimisers come without their learning rate:
+      actor_lr and critic_lr scale them and stay leaves, so a sweep over them compiles once;
+      max_grad_norm clips each step first (optax.clip_by_global_norm, in closed form for the
+      rank-one updates); a learned log sigma steps with the actor's optimiser at sigma_lr.
+    - The fields marked "a2c:" are algorithm "a2c"'s only (an "ac" config must leave them at
+      their defaults). The other toggles of variance reduction are the estimator (a baseline:
+      "sf" against "sf-nobaseline"; MVD's coupling: "mvd" against "mvd-uncoupled") and sigma's
+      schedule.
     """
 
-    env: str = field(default="pendulum", metadata=STATIC)
-    estimator: str = field(default="mvd", metadata=STATIC)
-    num_seeds: int = field(default=10, metadata=STATIC)
-    num_repeats: int = field(default=3, metadata=STATIC)
-    epochs: int = field(default=500, metadata=STATIC)
-    episode_length: Optional[int] = field(default=None, metadata=STATIC)
-    gamma: float = 0.99
-    actor_lr: float = 1e-4
-    critic_lr: float = 5e-3
-    max_grad_norm: Optional[float] = field(default=None, metadata=STATIC)
-    sigma_init: float = 0.5
-    sigma_final: float = 0.1
-    sigma_schedule: str = field(default="std", metadata=STATIC)
-    rbf_per_dim: int = field(default=15, metadata=STATIC)
-    rbf_width: float = 0.1
-    mvd_constant: bool = field(default=True, metadata=STATIC)
-    bootstrap_on_truncation: bool = field(default=True, metadata=STATIC)
-    critic_first: bool = field(default=False, metadata=STATIC)
-    grad_variance_samples: int = field(default=10, metadata=STATIC)
-    sigma_lr: float = 1e-4
-    switch_estimator: Optional[str] = field(default=None, metadata=STATIC)
-    switch_epoch: Optional[int] = field(default=None, metadata=STATIC)
-    mvd_branch_state: str = field(default="current", metadata=STATIC)
-    probe: str = field(default="frozen", metadata=STATIC)
-    policy: str = field(default="rbf", metadata=STATIC)
-    critic: str = field(default="rbf", metadata=STATIC)
-    hidden: tuple = field(default=(64, 64), metadata=STATIC)
-    activation: str = field(default="tanh", metadata=STATIC)
-    actor_optimizer: str = field(default="sgd", metadata=STATIC)
-    critic_optimizer: str = field(default="sgd", metadata=STATIC)
-    algorithm: str = field(default="ac", metadata=STATIC)
-    num_envs: int = field(default=16, metadata=STATIC)
-    rollout_length: int = field(default=8, metadata=STATIC)
-    gae_lambda: float = 0.95
-    normalize_advantage: bool = True
-    branch_horizon: int = field(default=1, metadata=STATIC)
+    env: str = field(default="pendulum", metadata={"static": True, "help": (
+        "the environment: an `envs.make` name (`envs.NAMES`, or 'gymnax:ID' / 'brax:ID'); "
+        "Config.paper reads 'pendulum' and 'Pendulum-v1' as the paper's Pendulum-v0")})
+    estimator: str = field(default="mvd", metadata={"static": True, "help": (
+        f"the actor-gradient estimator ({', '.join(ESTIMATORS)}); the command line takes a "
+        "comma list of them to compare")})
+    num_seeds: int = field(default=10, metadata={"static": True, "help": (
+        "independent seeds (the units of the 95% CI); run (seed i, repeat j) uses the key "
+        "fold_in(fold_in(key, i), j)")})
+    num_repeats: int = field(default=3, metadata={"static": True, "help": (
+        "repeats of each seed")})
+    epochs: int = field(default=500, metadata={"static": True, "help": (
+        "training episodes per run (algorithm 'a2c': epochs of ceil(L / rollout_length) "
+        "updates, L the episode length)")})
+    episode_length: Optional[int] = field(default=None, metadata={"static": True, "help": (
+        "steps per episode; none = the env's registered time limit")})
+    gamma: float = field(default=0.99, metadata={"help": "discount factor"})
+    actor_lr: float = field(default=1e-4, metadata={"help": "actor SGD step size"})
+    critic_lr: float = field(default=5e-3, metadata={"help": "critic SGD step size"})
+    max_grad_norm: Optional[float] = field(default=None, metadata={"static": True, "help": (
+        "clip each actor and critic update to this global norm; none = no clipping")})
+    sigma_init: float = field(default=0.5, metadata={"help": "policy std at the first epoch"})
+    sigma_final: float = field(default=0.1, metadata={"help": (
+        "policy std at the last epoch; with sigma schedule 'learn', its floor")})
+    sigma_schedule: str = field(default="std", metadata={"static": True, "help": (
+        "anneal sigma ('std') or sigma^2 ('variance') linearly per epoch, or learn it "
+        "('learn': the estimator's gradient for the std, a step of sigma_lr on log sigma)")})
+    rbf_per_dim: int = field(default=15, metadata={"static": True, "help": (
+        "RBF centres per observation dimension")})
+    rbf_width: float = field(default=0.1, metadata={"help": "RBF kernel width sigma_r"})
+    mvd_constant: bool = field(default=True, metadata={"static": True, "help": (
+        "scale the MVD update by c = 1/(sqrt(2 pi) sigma), as the paper writes (False: left "
+        "out as in the authors' code, an actor step larger by 1/c)")})
+    bootstrap_on_truncation: bool = field(default=True, metadata={"static": True, "help": (
+        "bootstrap V(s') when the time limit ends an episode (False: V(s') = 0, the authors' "
+        "code); a true termination always takes V(s') = 0")})
+    critic_first: bool = field(default=False, metadata={"static": True, "help": (
+        "MVD and pathwise branch values Q(s, a+-) use the critic already updated by this "
+        "step's TD error (the authors' code), not the one before it (Algorithm 2); SF's TD "
+        "error uses the critic before the update either way")})
+    grad_variance_samples: int = field(default=10, metadata={"static": True, "help": (
+        "gradient estimates per epoch for the variance probe (Figures 2 and 4; variance with "
+        "ddof=1, where the authors' code uses np.var, ddof=0)")})
+    sigma_lr: float = field(default=1e-4, metadata={"help": (
+        "SGD step size of log sigma (sigma schedule 'learn' only; the default is what the "
+        "study's pilot chose in most cells, docs/study/STUDY.md)")})
+    switch_estimator: Optional[str] = field(default=None, metadata={"static": True, "help": (
+        "estimator used from switch_epoch on, the weights and a learned sigma carried over "
+        f"(none = no switch; one of {', '.join(ESTIMATORS)}): the paper's Section 7 'start "
+        "with a cheap SF, then switch to MVD'")})
+    switch_epoch: Optional[int] = field(default=None, metadata={"static": True, "help": (
+        "first epoch of switch_estimator, in 1..epochs-1 (none = no switch)")})
+    mvd_branch_state: str = field(default="current", metadata={"static": True, "help": (
+        "where the MVD/pathwise branches a+- are stepped from: 'current' = s_t (Algorithm 2) "
+        "or 'next' = s_{t+1}, the state the executed action reached (the authors' code), "
+        "still with mu(s_t) and phi(s_t); not for SF, which has no branches")})
+    probe: str = field(default="frozen", metadata={"static": True, "help": (
+        "variance probe: 'frozen' = every estimate at the epoch's first state (the paper) or "
+        "'mixed' = mu and V(s) from it but the env stepped from the previous episode's last "
+        "state (the authors' code); the probe updates nothing")})
+    policy: str = field(default="rbf", metadata={"static": True, "help": (
+        "parametrisation of the policy's mean: 'rbf' (the paper's, linear in the RBF grid), "
+        "'linear' (raw observation plus bias) or 'mlp' (hidden, activation)")})
+    critic: str = field(default="rbf", metadata={"static": True, "help": (
+        "parametrisation of the critic V(s): 'rbf', 'linear' or 'mlp'")})
+    hidden: tuple = field(default=(64, 64), metadata={"static": True, "help": (
+        "the MLP's hidden layer sizes, e.g. 64,64 (in a sweep: 64x64,32 sweeps two shapes)")})
+    activation: str = field(default="tanh", metadata={"static": True, "help": (
+        "the MLP's activation")})
+    actor_optimizer: str = field(default="sgd", metadata={"static": True, "help": (
+        "optax optimiser of the actor (and of a learned log sigma), scaled by actor_lr")})
+    critic_optimizer: str = field(default="sgd", metadata={"static": True, "help": (
+        "optax optimiser of the critic, scaled by critic_lr")})
+    algorithm: str = field(default="ac", metadata={"static": True, "help": (
+        "'ac', the paper's one-sample online actor-critic (an epoch is an episode), or 'a2c', "
+        "the batched advantage actor-critic (jaxmvd.algorithms.a2c; its preset gives its usual "
+        "settings)")})
+    num_envs: int = field(default=16, metadata={"static": True, "help": (
+        "a2c: envs stepped side by side in each run")})
+    rollout_length: int = field(default=8, metadata={"static": True, "help": (
+        "a2c: steps of each env per update")})
+    gae_lambda: float = field(default=0.95, metadata={"help": (
+        "a2c: GAE(lambda) of the critic's targets and SF's advantages (0 = one-step TD target, "
+        "1 = the return to the rollout's end)")})
+    normalize_advantage: bool = field(default=True, metadata={"help": (
+        "a2c: normalise SF's advantages (and MVD's Q+ - Q-, per coordinate) over the batch")})
+    branch_horizon: int = field(default=1, metadata={"static": True, "help": (
+        "a2c: steps each MVD branch runs under the policy before it bootstraps, the first "
+        "included (1: Q(s, a+-) = r+- + gamma V(s'+-))")})
+
+    # The docstring's per-field part is the fields' help: one text for it and for --help.
+    __doc__ += "\n    Fields:\n\n" + "".join(
+        f"    {name}: {value.metadata['help']}\n" for name, value in list(locals().items())
+        if isinstance(value, dataclasses.Field))
 
     def __post_init__(self):
         if isinstance(self.hidden, list):  # e.g. read back from a config.json
@@ -398,3 +409,8 @@ jax.tree_util.register_dataclass(
 
 __all__ = ["Config", "ALGORITHMS", "A2C_FIELDS", "ESTIMATORS", "SIGMA_SCHEDULES", "BRANCH_STATES", "PROBES",
            "MAX_WEIGHT_BYTES"]
+
+# The presets: name -> a factory (env, estimator, **overrides) -> Config. The command line's
+# --preset and jaxmvd.reproduce's deviations read this one table.
+PRESETS = {"paper": Config.paper, "authors": Config.authors_code, "a2c": Config.a2c,
+           "none": Config}
