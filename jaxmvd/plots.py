@@ -18,32 +18,17 @@ matplotlib.use("Agg")  # files only; never a window
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from jaxmvd.labels import (ENV_LABELS, ESTIMATOR_LABELS, env_label, estimator_label,  # noqa: E402,F401,E501
+                           plural, runs_text)
 from jaxmvd.stats import per_unit, t_ci95  # noqa: E402
 
 FIGSIZE = (6.4, 4.0)
 DPI = 140
 ROLLING_WINDOW = 100
 
-ESTIMATOR_LABELS = {"sf": "SF", "sf-nobaseline": "SF (no baseline)", "mvd": "MVD",
-                    "mvd-uncoupled": "MVD (uncoupled)", "pathwise": "pathwise"}
 ESTIMATOR_COLORS = {"sf": "tab:blue", "mvd": "tab:orange", "sf-nobaseline": "tab:purple",
                     "mvd-uncoupled": "tab:red", "pathwise": "tab:green"}
-ENV_LABELS = {"pendulum-v0": "Pendulum-v0", "Pendulum-v0": "Pendulum-v0",
-              "pendulum": "Pendulum-v1", "Pendulum-v1": "Pendulum-v1",
-              "mountaincar": "MountainCarContinuous-v0",
-              "MountainCarContinuous-v0": "MountainCarContinuous-v0"}
-
-
 SWITCH_COLORS = ("tab:cyan", "tab:olive", "tab:brown", "tab:pink", "tab:gray")
-
-
-def estimator_label(kind: str) -> str:
-    """"MVD", or "SF → MVD at epoch 250" for a switch's cell name "sf>mvd@250"."""
-    if ">" in kind and "@" in kind:
-        first, rest = kind.split(">", 1)
-        second, epoch = rest.rsplit("@", 1)
-        return f"{estimator_label(first)} → {estimator_label(second)} at epoch {epoch}"
-    return ESTIMATOR_LABELS.get(kind, kind)
 
 
 def learns_sigma(result) -> bool:
@@ -57,10 +42,6 @@ def result_label(result) -> str:
 
 def _style(result) -> str:
     return "--" if learns_sigma(result) else "-"
-
-
-def env_label(name: str) -> str:
-    return ENV_LABELS.get(name, name)
 
 
 def mean_ci_per_epoch(values: np.ndarray, ok: np.ndarray):
@@ -101,23 +82,16 @@ def rolling_mean(x: np.ndarray, window: int = ROLLING_WINDOW) -> np.ndarray:
         return np.where(n > 0, (sums[hi] - sums[lo]) / np.maximum(n, 1), np.nan)
 
 
-def _color(kind, i):
+def color(kind, i):
     if kind in ESTIMATOR_COLORS:
         return ESTIMATOR_COLORS[kind]
     return SWITCH_COLORS[i % len(SWITCH_COLORS)] if ">" in kind else f"C{i % 10}"
 
 
-def plural(n: int, word: str) -> str:
-    return f"{n} {word}{'s' * (n != 1)}"
+_color = color  # the drawing functions below call their line colour `color`
 
 
-def runs_text(cfg) -> str:
-    """'10 seeds x 3 repeats x 500 epochs'."""
-    return (f"{plural(cfg.num_seeds, 'seed')} x {plural(cfg.num_repeats, 'repeat')} x "
-            f"{plural(cfg.epochs, 'epoch')}")
-
-
-def _save(fig, path) -> None:
+def save(fig, path) -> None:
     fig.tight_layout()
     fig.savefig(os.fspath(path), dpi=DPI)
     plt.close(fig)
@@ -173,7 +147,7 @@ def plot_returns(results: Sequence, path, *, window=None, title=None,
     else:
         fig, ax = plt.subplots(figsize=FIGSIZE)
     draw_returns(results, ax, window=window, title=title, env_steps=env_steps)
-    _save(fig, path)
+    save(fig, path)
 
 
 def has_env_steps(results: Sequence) -> bool:
@@ -266,14 +240,14 @@ def plot_grad_variance(results: Sequence, path, *, title=None, labels=None) -> N
     """
     fig, ax = plt.subplots(figsize=FIGSIZE)
     draw_log_variance(results, ax, "grad_variance", title=title, labels=labels)
-    _save(fig, path)
+    save(fig, path)
 
 
 def plot_sigma_grad_variance(results: Sequence, path, *, title=None) -> None:
     """As `plot_grad_variance`, for the estimates of dJ/dsigma of the Results that learn sigma."""
     fig, ax = plt.subplots(figsize=FIGSIZE)
     draw_log_variance(results, ax, "sigma_grad_variance", title=title)
-    _save(fig, path)
+    save(fig, path)
 
 
 BULK_PERCENTILES = (1.0, 99.0)   # each line's values that set a log axis' range
@@ -331,7 +305,7 @@ def plot_grad_snr(results: Sequence, path, *, title=None) -> None:
     geometric mean and its 95% CI)."""
     fig, ax = plt.subplots(figsize=FIGSIZE)
     draw_log_variance(results, ax, "grad_snr", title=title)
-    _save(fig, path)
+    save(fig, path)
 
 
 def plot_unbiased_grad_variance(results: Sequence, path, *, title=None) -> None:
@@ -339,7 +313,7 @@ def plot_unbiased_grad_variance(results: Sequence, path, *, title=None) -> None:
     (`Result.unbiased_grad_variance`: with c, where an MVD signal leaves it out)."""
     fig, ax = plt.subplots(figsize=FIGSIZE)
     draw_log_variance(results, ax, "unbiased_grad_variance", title=title)
-    _save(fig, path)
+    save(fig, path)
 
 
 def has_truth(result) -> bool:
@@ -379,7 +353,7 @@ def plot_gradient_truth(results: Sequence, path, *, title=None) -> None:
                       title=f"signal-to-noise ratio of the episode estimates\n{runs_text(cfg)}")
     if title:
         fig.suptitle(title)
-    _save(fig, path)
+    save(fig, path)
 
 
 def differs_from_signal(result) -> bool:
@@ -593,7 +567,7 @@ def plot_sensitivity(result, path, *, last: int = 100, title=None) -> None:
     first = result.configs.flat[0]
     fig.suptitle(title or f"Sensitivity: {runs_text(first)} per point; other axes at each "
                           f"estimator's best", fontsize="medium")
-    _save(fig, path)
+    save(fig, path)
 
 
 __all__ = ["plot_returns", "plot_grad_variance", "plot_sigma_grad_variance", "plot_grad_snr",
@@ -601,5 +575,5 @@ __all__ = ["plot_returns", "plot_grad_variance", "plot_sigma_grad_variance", "pl
            "plot_unbiased_grad_variance", "plot_sensitivity",
            "draw_returns", "draw_sigma", "draw_log_variance", "learns_sigma", "result_label",
            "rolling_mean", "centred_mean", "smoothing_window", "mean_ci_per_epoch",
-           "bulk_log_limits", "clipped_text",
+           "bulk_log_limits", "clipped_text", "save", "color",
            "estimator_label", "env_label", "runs_text", "plural"]
