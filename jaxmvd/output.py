@@ -8,14 +8,10 @@ with one environment's results (one `Result` per estimator):
   "env_info", "versions" (jax, jaxlib, jaxmvd, ...), "device" (platform, kind, name, count: the
   devices of all processes, processes), "machine" (process 0's), "command"}.
   An "estimator" here is `Config.cell_name`: the estimator, or "sf>mvd@250" for a switch.
-- results.npz: per estimator returns, eval_returns, grad_variance, sigma (num_seeds,
-  num_repeats, epochs; sigma is the policy's std at the start of each epoch), diverged_epoch
-  (num_seeds, num_repeats; -1 = never), actor_weights and critic_weights (num_seeds,
-  num_repeats, F), sigma_grad_variance (as grad_variance; only where sigma is learned),
-  grad_snr and unbiased_grad_variance (as grad_variance: the probe's |mean| / std, and the
-  variance of its estimates with c where the MVD signal leaves c out), the gradient-truth
-  arrays where the env has an exact gradient (grad_cosine, grad_rel_error, probe_cosine,
-  probe_rel_error, grad_snr_norm: `Result`), and
+- results.npz: per estimator every array of its `Result` that the run has (`ARRAYS`, from
+  `Result.array_fields()`: returns, eval_returns, grad_variance, sigma, diverged_epoch,
+  actor_weights, critic_weights, grad_snr, unbiased_grad_variance, and where they apply
+  sigma_grad_variance, grad_variance_per_action, the gradient-truth arrays, env_steps), and
   `estimators` (their names). With one estimator the arrays have these plain names; with
   several, each name is prefixed by the estimator, "sf/returns", "mvd/returns", ...
   `load_results(folder)` reads either layout.
@@ -31,6 +27,7 @@ with one environment's results (one `Result` per estimator):
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import math
 import os
@@ -41,18 +38,19 @@ import tempfile
 from pathlib import Path
 from typing import Iterator, Sequence
 
+import jax
+import jaxlib
 import numpy as np
 
-from jaxmvd import plots
+import jaxmvd
+from jaxmvd.config import Config
+from jaxmvd.result import Result
+from jaxmvd.sweeps import SweepResult
 
-ARRAYS = ("returns", "eval_returns", "grad_variance", "diverged_epoch", "actor_weights",
-          "critic_weights")
-# Written where the Result has them: sigma (every train() Result), sigma_grad_variance (learned).
-# grad_snr and unbiased_grad_variance: every train() Result since they were added.
-# The gradient-truth fields (trainer.TRUTH_FIELDS) where the env has an exact gradient.
-OPTIONAL_ARRAYS = ("sigma", "sigma_grad_variance", "grad_snr", "unbiased_grad_variance",
-                   "grad_cosine", "grad_rel_error", "probe_cosine", "probe_rel_error",
-                   "grad_snr_norm", "env_steps")
+
+# The arrays results.npz holds: every array field of Result, written where the Result has it
+# (not None), so an array added to Result is written and read back without a word here.
+ARRAYS = tuple(Result.array_fields())
 
 
 # ----------------------------------------------------------------------------------------------
@@ -80,16 +78,11 @@ def machine_info() -> dict:
 
 
 def versions() -> dict:
-    import jax
-    import jaxlib
-
-    import jaxmvd
     return dict(jax=jax.__version__, jaxlib=jaxlib.__version__, jaxmvd=jaxmvd.__version__,
                 numpy=np.__version__)
 
 
 def device_info() -> dict:
-    import jax
     dev = jax.devices()[0]
     return dict(platform=dev.platform, kind=getattr(dev, "device_kind", ""), name=str(dev),
                 count=jax.device_count(), processes=jax.process_count())
@@ -164,7 +157,8 @@ def study_folder(out, replace: bool) -> Iterator[Path]:
 
 
 def write_run(folder, results: Sequence, *, seed: int, command=None) -> None:
-    """Write config.json, results.npz, summary.json and the two figures into `folder`."""
+    """Write config.json, results.npz, summary.json and the figures into `folder`."""
+    from jaxmvd import plots  # matplotlib, only where a folder is drawn
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     kinds = [r.config.cell_name for r in results]
@@ -180,8 +174,7 @@ def write_run(folder, results: Sequence, *, seed: int, command=None) -> None:
     arrays = {"estimators": np.array(kinds)}
     for r in results:
         prefix = "" if single else f"{r.config.cell_name}/"
-        arrays.update({prefix + name: np.asarray(getattr(r, name)) for name in ARRAYS})
-        arrays.update({prefix + name: np.asarray(getattr(r, name)) for name in OPTIONAL_ARRAYS
+        arrays.update({prefix + name: np.asarray(getattr(r, name)) for name in ARRAYS
                        if getattr(r, name, None) is not None})
     np.savez(folder / "results.npz", **arrays)
 
@@ -218,6 +211,7 @@ def write_sweep(folder, result, *, seed: int, preset: str, command=None) -> None
     command), sweep.csv (one row per point), results.npz (every Result array with the grid's
     axes in front, and "axis/<name>" the axis values), summary.json ({"axes", "points": rows,
     "best": {"<env>/<estimator>": row}}) and sensitivity.png."""
+    from jaxmvd import plots  # matplotlib, only where a folder is drawn
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     axes = {k: list(v) for k, v in result.axes.items()}
@@ -246,11 +240,6 @@ def load_sweep(folder):
     """A `SweepResult` from a sweep folder (config.json and results.npz), e.g. to draw its
     figure again. Point timings and env_info are not in the folder (NaN, empty); where a static axis
     changed a size, the arrays keep their padding."""
-    import itertools
-
-    from jaxmvd.config import Config
-    from jaxmvd.sweeps import SweepResult
-
     folder = Path(folder)
     meta = json.loads((folder / "config.json").read_text())
     axes = {name: tuple(meta["axes"][name]) for name in meta["axis_order"]}
@@ -274,9 +263,8 @@ def load_results(folder) -> dict:
     """{estimator: {array name: array}} from a folder's results.npz, in either layout."""
     with np.load(Path(folder) / "results.npz") as data:
         kinds = [str(k) for k in data["estimators"]]
-        names = ARRAYS + OPTIONAL_ARRAYS
         prefix = (lambda k: "") if len(kinds) == 1 else (lambda k: f"{k}/")
-        return {k: {name: data[prefix(k) + name] for name in names
+        return {k: {name: data[prefix(k) + name] for name in ARRAYS
                     if prefix(k) + name in data.files} for k in kinds}
 
 

@@ -18,13 +18,13 @@ Exit status: 0 done; 1 the processes could not meet (one line naming the coordin
 """
 from __future__ import annotations
 
-import math
 import sys
 
-from jaxmvd.cli import (NO_CI_NOTE, UsageError, check_args, check_config, check_out,
-                        command_parser, default_out, make_config, max_weight_bytes, run_command,
-                        start_command, table_header, table_line, train_cells, usage_exit)
+from jaxmvd.cli import (UsageError, check_args, check_config, check_out, command_parser,
+                        default_out, make_config, max_weight_bytes, run_command, run_table,
+                        start_command, train_cells, usage_exit)
 from jaxmvd.config import Config
+from jaxmvd.output import write_run
 
 
 def build_parser():
@@ -53,7 +53,6 @@ def main(argv=None) -> int:
         return usage_exit(prog, err)
 
     def write(folder, results):
-        from jaxmvd.output import write_run
         write_run(folder, results, seed=args.seed,
                   command=prog.split() + list(sys.argv[1:] if argv is None else argv))
 
@@ -63,11 +62,8 @@ def main(argv=None) -> int:
     if status is not None:
         return status
     if main_process:
-        print(table_header(results[0].summary()["last_epochs"]))
-        for r in results:
-            print(table_line(r))
-        if any(not math.isfinite(r.summary()["reward_ci95"]) for r in results):
-            print(NO_CI_NOTE)
+        for line in run_table(results):
+            print(line)
         print(f"results: {out}")
     return 0
 

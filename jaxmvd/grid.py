@@ -1,7 +1,7 @@
-"""`python -m jaxmvd.sweep`: a grid of settings as one computation (`jaxmvd.sweep`), one folder.
+"""`python -m jaxmvd.grid`: a grid of settings as one computation (`jaxmvd.sweep`), one folder.
 
-    python -m jaxmvd.sweep --env pendulum --estimator sf,mvd --actor-lr 1e-5,3e-5,1e-4,3e-4,1e-3
-    python -m jaxmvd.sweep --env pendulum,mountaincar --estimator sf,mvd --critic-lr 1e-3,5e-3 \\
+    python -m jaxmvd.grid --env pendulum --estimator sf,mvd --actor-lr 1e-5,3e-5,1e-4,3e-4,1e-3
+    python -m jaxmvd.grid --env pendulum,mountaincar --estimator sf,mvd --critic-lr 1e-3,5e-3 \\
         --seeds 5 --repeats 1 --epochs 200
 
 Every `Config` flag takes one value (it overrides the preset) or a comma list (an axis of the
@@ -22,24 +22,20 @@ Several processes or hosts: the --distributed / --coordinator flags of `python -
 
 Exit status: 0 done; 1 the processes of a multi-process launch did not meet; 2 a usage error
 (one line on stderr naming the flag); 130 interrupted.
-
-This module has the name of the function `jaxmvd.sweep`; once it is imported, the package
-attribute `jaxmvd.sweep` is this module, which is callable as that function (see the end).
 """
 from __future__ import annotations
 
 import sys
-import types
 
-from jaxmvd import sweeps as _sweeps
 from jaxmvd.cli import (UsageError, check_args, check_out, check_sweep_config, command_parser,
                         default_out, max_weight_bytes, run_command, start_command, sweep_plan,
                         sweep_table, train_sweep, usage_exit)
+from jaxmvd.output import write_sweep
 
 
 def build_parser():
     return command_parser(
-        "python -m jaxmvd.sweep",
+        "python -m jaxmvd.grid",
         "Train a grid of settings (the product of every comma list given) as one computation "
         "per combination of static fields, and write a folder with the sensitivity figure.",
         "Output folder: config.json, sweep.csv, results.npz, summary.json, sensitivity.png. "
@@ -58,14 +54,13 @@ def main(argv=None) -> int:
                                                 "+".join(axes["estimator"])))
     except UsageError as err:
         return usage_exit(prog, err)
-
     def write(folder, result):
-        from jaxmvd.output import write_sweep
         write_sweep(folder, result, seed=args.seed, preset=args.preset, command=command)
 
     status, result, main_process = run_command(
-        args, prog, out, lambda: train_sweep(cfg, axes, args.seed, args.chunk_epochs, point_config=point_config,
-                            max_weight_bytes=max_weight_bytes(args)), write)
+        args, prog, out, lambda: train_sweep(cfg, axes, args.seed, args.chunk_epochs,
+                                         point_config=point_config,
+                                         max_weight_bytes=max_weight_bytes(args)), write)
     if status is not None:
         return status
     if main_process:
@@ -74,16 +69,6 @@ def main(argv=None) -> int:
         print(f"results: {out}")
     return 0
 
-
-class _CallableModule(types.ModuleType):
-    """`jaxmvd.sweep(cfg, key, **axes)` keeps working after `import jaxmvd.sweep` has replaced
-    the package's attribute (the function) by this module."""
-
-    def __call__(self, *args, **kwargs):
-        return _sweeps.sweep(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
 
 if __name__ == "__main__":
     sys.exit(main())

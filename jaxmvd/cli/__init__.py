@@ -1,0 +1,44 @@
+"""The command-line plumbing shared by `jaxmvd.run`, `jaxmvd.grid`, `jaxmvd.reproduce` (and
+every other `python -m jaxmvd.*` command), one job per module:
+
+- `flags`: one flag per `Config` field (help from the field's metadata, choices from the
+  registries), the shared flags, value parsers; `UsageError` and `Parser` (one line, exit 2);
+- `configs`: presets (`jaxmvd.config.PRESETS`), one cell's Config, a sweep's plan, the checks
+  that run before anything compiles, as usage errors;
+- `progress`: Ctrl-C at the next chunk, SIGTERM as an interrupt, progress lines, training the
+  cells and a sweep, diverged runs reported;
+- `tables`: the run table and the sweep table on stdout;
+- `launch`: starting a command, joining the processes, the output folder, exit statuses.
+
+Each command is a thin module over this package; no command imports another. Nothing here
+imports matplotlib.
+"""
+from __future__ import annotations
+
+from jaxmvd.cli.configs import (DEFAULT_PRESET, check_args, check_config, check_distributed_args,
+                                check_out, check_sweep_config, default_out, given_fields,
+                                make_config, max_weight_bytes, memory_error, preset_config,
+                                resolve_preset, static_fields, sweep_plan, usage_error)
+from jaxmvd.cli.flags import (EXIT_ERROR, EXIT_INTERRUPTED, EXIT_USAGE, FLAG_NAMES,
+                              TARGET_CHUNKS, Parser, UsageError, add_common_flags,
+                              add_compile_cache_flag, add_config_flags, add_distributed_flags,
+                              choice, choices, comma_list, command_parser, env_name, field_help,
+                              flag_of, one_line, optional, parse_bool, parse_estimator,
+                              parse_estimators, parse_float, parse_gib, parse_hidden,
+                              parse_hidden_list, parse_int, show)
+from jaxmvd.cli.launch import (distributed_exit, interrupted_exit, join_processes,
+                               leave_processes, run_command, shown_command, start_command,
+                               usage_exit, use_compile_cache)
+from jaxmvd.cli.progress import (PROGRESS_SECONDS, Progress, SweepProgress, auto_chunk,
+                                 cell_label, fmt_seconds, info_stream, quiet_nan_statistics,
+                                 report_diverged, stop_at_next_chunk, terminate_as_interrupt,
+                                 train_cells, train_sweep)
+from jaxmvd.cli.tables import (NO_CI, NO_CI_NOTE, ci_text, fmt_reward, run_table, run_widths,
+                               show_value, sweep_table, table_header, table_line)
+
+# The preset names --preset offers (`jaxmvd.config.PRESETS` is the registry).
+from jaxmvd.config import PRESETS as _PRESETS  # noqa: E402
+
+PRESETS = tuple(_PRESETS)
+
+__all__ = [name for name in dir() if not name.startswith("_") and name != "annotations"]
