@@ -10,7 +10,8 @@ ESTIMATOR_LABELS = {"sf": "SF", "sf-nobaseline": "SF (no baseline)", "mvd": "MVD
 ENV_LABELS = {"pendulum-v0": "Pendulum-v0", "Pendulum-v0": "Pendulum-v0",
               "pendulum": "Pendulum-v1", "Pendulum-v1": "Pendulum-v1",
               "mountaincar": "MountainCarContinuous-v0",
-              "MountainCarContinuous-v0": "MountainCarContinuous-v0"}
+              "MountainCarContinuous-v0": "MountainCarContinuous-v0",
+              "lqr-4x2": "LQR 4x2"}
 # The paper's two tasks as the generated documents' tables name them.
 ENV_TITLES = {"pendulum": "Pendulum", "mountaincar": "MountainCar"}
 PAPER_ENVS = tuple(ENV_TITLES)
@@ -36,7 +37,12 @@ def estimator_label(kind: str) -> str:
 
 
 def env_label(name: str) -> str:
-    return ENV_LABELS.get(name, name)
+    """The name a figure or document shows: ENV_LABELS', or "gymnax Reacher-misc" for the id
+    "gymnax:Reacher-misc" (likewise brax:), else the name itself."""
+    if name in ENV_LABELS:
+        return ENV_LABELS[name]
+    source, sep, env_id = name.partition(":")
+    return f"{source} {env_id}" if sep and source in ("gymnax", "brax") else name
 
 
 __all__ = ["ESTIMATOR_LABELS", "ENV_LABELS", "ENV_TITLES", "PAPER_ENVS", "plural", "runs_text",

@@ -39,12 +39,21 @@ import sys
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
 
-from jaxmvd.cli import (Parser, UsageError, _comma_list, _parse_float, _parse_int,
-                        add_compile_cache_flag, interrupted_exit, shown_command, start_command,
+import envs
+from jaxmvd.algorithms.a2c import epochs_for_budget
+from jaxmvd.cli import (Parser, UsageError, add_compile_cache_flag, check_out, comma_list,
+                        interrupted_exit, parse_float, parse_int, shown_command, start_command,
                         terminate_as_interrupt, train_cells, usage_exit)
 from jaxmvd.config import Config
+from jaxmvd.labels import env_label
+from jaxmvd.output import study_folder, write_json
+from jaxmvd.stats import final_units as stats_final_units
+from jaxmvd.stats import per_unit, t_ci95, welch
+from jaxmvd.sweeps import sweep
+from jaxmvd.trainer import check
 
 # task -> (env name, Config.a2c overrides, env steps per run of training, branches included)
 # (the paper's RBF features where the observation is bounded: on MountainCar they solve the task
@@ -56,8 +65,9 @@ TASKS = {
     "reacher": ("gymnax:Reacher-misc", dict(), 250_000),
     "lqr": ("lqr-4x2", dict(policy="linear"), 100_000),
 }
-TITLES = {"pendulum": "Pendulum-v1", "mountaincar": "MountainCarContinuous-v0",
-          "reacher": "gymnax Reacher-misc", "lqr": "LQR 4x2 (exact gradient)"}
+# task -> its title: the env's label (`jaxmvd.labels`), and for lqr what it is there for
+TITLES = {task: env_label(name) for task, (name, _, _) in TASKS.items()}
+TITLES["lqr"] += " (exact gradient)"
 ESTIMATORS = ("sf", "mvd")
 # ablation -> {estimator: the changes to the full baseline, or None where it does not apply}
 ABLATIONS = {
@@ -97,10 +107,10 @@ def build_parser():
     add_compile_cache_flag(parser)
     parser.add_argument("--tasks", default=",".join(TASKS), metavar="TASK[,TASK...]",
                         help=f"comma list of tasks ({', '.join(TASKS)}; default: all)")
-    parser.add_argument("--seeds", type=_parse_int, default=10, metavar="N",
+    parser.add_argument("--seeds", type=parse_int, default=10, metavar="N",
                         help="seeds per cell (default: 10)")
-    parser.add_argument("--seed", type=_parse_int, default=0, help="root seed (default: 0)")
-    parser.add_argument("--budget-scale", type=_parse_float, default=1.0, metavar="X",
+    parser.add_argument("--seed", type=parse_int, default=0, help="root seed (default: 0)")
+    parser.add_argument("--budget-scale", type=parse_float, default=1.0, metavar="X",
                         help="multiply every task's env-step budget by X (default: 1; "
                              "budgets: " + ", ".join(f"{t} {b:,}" for t, (_, _, b)
                                                      in TASKS.items()) + ")")
@@ -110,16 +120,16 @@ def build_parser():
     parser.add_argument("--replace", action="store_true",
                         help="replace an existing output folder (else it is an error)")
     # one jitted chunk per cell: a ragged last chunk would compile a second program
-    parser.add_argument("--chunk-epochs", type=_parse_int, default=10**9,
+    parser.add_argument("--chunk-epochs", type=parse_int, default=10**9,
                         help=argparse.SUPPRESS)
     return parser
 
 
 def _parse_list(text, flag, parse):
-    """A flag's comma list (`cli._comma_list`: no empty item, no value twice), each item parsed
+    """A flag's comma list (`cli.comma_list`: no empty item, no value twice), each item parsed
     by `parse`, as a tuple; a UsageError naming the flag otherwise."""
     try:
-        return _comma_list(parse)(str(text))
+        return comma_list(parse)(str(text))
     except (argparse.ArgumentTypeError, ValueError) as err:
         raise UsageError(flag, str(err)) from None
 
@@ -131,7 +141,7 @@ def _task(text):
 
 
 def _positive_lr(text):
-    x = _parse_float(text)
+    x = parse_float(text)
     if not math.isfinite(x) or x <= 0:
         raise argparse.ArgumentTypeError(f"{text!r} must be a finite actor_lr > 0")
     return x
@@ -158,7 +168,6 @@ def ablated(cfg: Config, ablation: str, estimator: str):
 
 
 def with_budget(cfg: Config, env, budget: int) -> Config:
-    from jaxmvd.algorithms.a2c import epochs_for_budget
     return cfg.replace(epochs=epochs_for_budget(cfg, env, budget))
 
 
@@ -167,8 +176,7 @@ def last_epochs(cfg: Config) -> int:
 
 
 def final_units(result) -> np.ndarray:
-    from jaxmvd.stats import final_units as units
-    return units(result, last_epochs(result.config))
+    return stats_final_units(result, last_epochs(result.config))
 
 
 def holm(pvalues: list) -> list:
@@ -194,7 +202,6 @@ def verdict(diff: float, p_adj: float, raw: float) -> str:
 
 
 def _mean_ci(x):
-    from jaxmvd.stats import t_ci95
     x = np.asarray(x, np.float64)
     if not x.size:
         return math.nan, math.nan
@@ -204,7 +211,6 @@ def _mean_ci(x):
 
 def cosine_units(result) -> np.ndarray:
     """Per seed, the mean over epochs of grad_cosine (healthy runs), on an env with the truth."""
-    from jaxmvd.stats import per_unit
     c = np.nanmean(result.grad_cosine, axis=-1)
     units = per_unit(c[..., None], result.diverged_epoch < 0)[..., 0]
     return units[np.isfinite(units)]
@@ -213,7 +219,6 @@ def cosine_units(result) -> np.ndarray:
 def tabulate(results: dict) -> dict:
     """{(task, estimator, ablation): row} with final return mean/CI, the test against full, and
     on the LQR the cosine to the true gradient."""
-    from jaxmvd.stats import welch
     rows = {}
     for (task, k, ab), r in results.items():
         units = final_units(r)
@@ -244,7 +249,7 @@ def _ablation_bars(task: str, rows: dict, value: str, path, ylabel: str, title: 
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from jaxmvd.plots import _color
+    from jaxmvd.plots import color as _color
     names = list(ABLATIONS) + ["all off"]
     fig, ax = plt.subplots(figsize=(8, 4))
     width = 0.38
@@ -395,7 +400,6 @@ def uncorrected_text(rows: dict, tasks) -> str:
 def estimators_text(rows: dict, tasks) -> str:
     """The full MVD baseline against the full SF baseline per task, at the same budget (Welch,
     uncorrected: one test per task, outside the ablations' family)."""
-    from jaxmvd.stats import welch
     parts = []
     for task in tasks:
         mvd, sf = (np.asarray(rows[task, k, "full"]["final_units"]) for k in ("mvd", "sf"))
@@ -498,7 +502,6 @@ def main(argv=None) -> int:
     args, prog = start_command(build_parser, argv)
     command = shown_command(prog, argv)
     try:
-        import envs
         tasks = _parse_list(args.tasks, "--tasks", _task)
         lrs = _parse_list(args.pilot_lrs, "--pilot-lrs", _positive_lr)
         if args.seeds < 2:
@@ -509,7 +512,6 @@ def main(argv=None) -> int:
             raise UsageError("--seed", f"seed={args.seed} must be an integer in [0, 2**32)")
         out = Path(args.out or "docs/omission")
         if not args.replace:
-            from jaxmvd.cli import check_out
             check_out(out)
         env_of, budgets = {}, {}
         for task in tasks:
@@ -527,7 +529,6 @@ def main(argv=None) -> int:
                     cfg = ablated(full, ab, k)
                     if cfg is not None:
                         cells[task, k, ab] = with_budget(cfg, env_of[task], budgets[task])
-        from jaxmvd.trainer import check
         for cfg in cells.values():
             try:
                 check(cfg)
@@ -536,9 +537,6 @@ def main(argv=None) -> int:
     except UsageError as err:
         return usage_exit(prog, err)
 
-    import jax
-
-    from jaxmvd import sweep
     start = time.perf_counter()
     try:
         with terminate_as_interrupt():
@@ -565,7 +563,6 @@ def main(argv=None) -> int:
             results = dict(zip(keys, res))
             rows = tabulate(results)
 
-            from jaxmvd.output import study_folder, write_json
             with study_folder(out, args.replace) as tmp:
                 for task in tasks:
                     plot_ablations(task, rows, tmp / f"fig_ablation_{task}.png")

@@ -29,17 +29,22 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
+from jaxmvd import config
 from jaxmvd.cli import (Parser, UsageError, check_args, check_config, check_out, command_parser,
-                        default_out, make_config, max_weight_bytes, run_command, start_command,
-                        train_cells, usage_exit)
+                        default_out, given_fields, make_config, max_weight_bytes, run_command,
+                        start_command, train_cells, usage_exit)
 from jaxmvd.config import Config
 from jaxmvd.estimators import MVD_KINDS, mvd_constant
 from jaxmvd.fidelity import (PAPER_ROUNDING, PAPER_TABLE2, PAPER_VARIANCE, PRESETS, inside,
                              pooled_reward, range_labels, training_equivalent,
                              variance_by_range)
-from jaxmvd.plots import env_label, estimator_label, plural, runs_text
+from jaxmvd.labels import ENV_TITLES, PAPER_ENVS, env_label, estimator_label, plural, runs_text
+from jaxmvd.output import device_info, machine_info, versions, write_json, write_run
+from jaxmvd.stats import t_ci95
 
-ENVS = ("pendulum", "mountaincar")
+ENVS = PAPER_ENVS
 PAPER_ESTIMATORS = ("sf", "mvd")
 PAPER_MACHINE = "Intel Core i7-5600U (2 cores, 4 threads; a Dell Latitude E7450 laptop)"
 PAPER_EPOCHS = 500
@@ -48,12 +53,9 @@ FIGURES = {"pendulum": ("fig1_pendulum_returns.png", "fig2_pendulum_grad_varianc
            "mountaincar": ("fig3_mountaincar_returns.png", "fig4_mountaincar_grad_variance.png")}
 PROBE_FIGURES = {"pendulum": "fig2_pendulum_grad_variance_probes.png",
                  "mountaincar": "fig4_mountaincar_grad_variance_probes.png"}
-ENV_TITLES = {"pendulum": "Pendulum", "mountaincar": "MountainCar"}
 PROBE_WORDS = {"frozen": "frozen (the paper's description)",
                "mixed": "mixed (the authors' code)"}
 OTHER_PROBE = {"frozen": "mixed", "mixed": "frozen"}
-PRESET_BUILDERS = {"paper": Config.paper, "authors": Config.authors_code,
-                   "none": lambda env, estimator, **kw: Config(env=env, estimator=estimator, **kw)}
 PRESET_NAMES = {"paper": "the paper preset `Config.paper`",
                 "authors": "the authors' public code `Config.authors_code` (--preset authors)",
                 "none": "`Config()` (--preset none)"}
@@ -72,20 +74,13 @@ def build_parser() -> Parser:
     parser.add_argument("--fidelity", action="store_true",
                         help=f"also train every preset of jaxmvd.fidelity on {FIDELITY_KEYS} root "
                              "keys (--seed and the next ones, 30 seeds pooled) and write the "
-                             "fidelity table (about 10 min on 2 cores)")
+                             "fidelity table (each preset trained on each key: the longest run)")
     return parser
-
-
-def _given(args) -> dict:
-    """The Config fields set on the command line."""
-    import dataclasses
-    return {f.name: getattr(args, f.name) for f in dataclasses.fields(Config)
-            if f.name not in ("env", "estimator") and getattr(args, f.name, None) is not None}
 
 
 def _deviations(cfg: Config, env: str, preset: str = "paper") -> dict:
     """The fields of cfg that differ from its preset's config of the cell."""
-    base = PRESET_BUILDERS[preset](env, cfg.estimator).to_dict()
+    base = config.PRESETS[preset](env, cfg.estimator).to_dict()
     return {k: v for k, v in cfg.to_dict().items() if base[k] != v}
 
 
@@ -164,9 +159,6 @@ def fidelity_table(fid_results: dict) -> dict:
 
 def _paired(a: dict, b: dict):
     """(mean, 95% half-width) of a - b over the units both share (same root keys and seeds)."""
-    import numpy as np
-
-    from jaxmvd.stats import t_ci95
     mean, half = t_ci95(np.asarray(a["unit_values"]) - np.asarray(b["unit_values"]))
     return float(mean), float(half)
 
@@ -287,8 +279,6 @@ def reproduction_md(cells: dict, *, seed: int, command: list, total_wall: float,
                     preset: str = "paper", probes=None, fidelity=None) -> str:
     """REPRODUCTION.md: cells maps (env, estimator) -> Result; probes (env, estimator) ->
     {probe: Result}; fidelity: `fidelity_table`'s output or None."""
-    from jaxmvd.output import device_info, machine_info, versions
-
     first = next(iter(cells.values())).config
     epochs = first.epochs
     machine, vers, dev = machine_info(), versions(), device_info()
@@ -431,8 +421,7 @@ def reproduction_md(cells: dict, *, seed: int, command: list, total_wall: float,
 def write_reproduction(folder, cells: dict, *, seed: int, command: list, total_wall: float,
                        preset: str = "paper", probes=None, fid_results=None) -> None:
     """Fill `folder`: one jaxmvd.run folder per environment, the figures, the tables."""
-    from jaxmvd.output import write_json, write_run
-    from jaxmvd.plots import plot_grad_variance
+    from jaxmvd.plots import plot_grad_variance  # matplotlib, only where it draws
 
     folder = Path(folder)
     summaries = {}
@@ -501,7 +490,7 @@ def plan(args, cells: list) -> tuple:
         wanted[("probe", (env, kind), other.probe)] = add(other, args.seed,
                                                           f"{other.probe} probe: ")
     if args.fidelity:
-        given = _given(args)
+        given = given_fields(args, exclude=("env", "estimator"))
         for env, kind in cells:
             for p in PRESETS:
                 cfg = p.make(env, kind, **given)

@@ -28,12 +28,15 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxmvd.cli import (UsageError, check_args, check_config, command_parser,
+from jaxmvd.cli import (UsageError, check_args, check_config, check_out, command_parser,
                         interrupted_exit, make_config, max_weight_bytes, shown_command,
                         start_command, terminate_as_interrupt, train_cells, usage_exit)
+from jaxmvd.labels import ENV_TITLES, PAPER_ENVS
+from jaxmvd.output import device_info, machine_info, study_folder, versions, write_json
+from jaxmvd.stats import final_units as stats_final_units
+from jaxmvd.stats import welch
 
-ENVS = ("pendulum", "mountaincar")
-ENV_TITLES = {"pendulum": "Pendulum", "mountaincar": "MountainCar"}
+ENVS = PAPER_ENVS
 LEARN_ESTIMATORS = ("sf", "mvd", "pathwise")
 SWITCH = ("sf", "mvd")
 PAPER_SWITCH_EPOCHS = (100, 250, 400)
@@ -86,13 +89,11 @@ def _parse_lrs(text):
 # ----------------------------------------------------------------------------------------------
 def final_units(result) -> np.ndarray:
     """The CI units of Result.summary() over the last LAST epochs (`jaxmvd.stats.final_units`)."""
-    from jaxmvd.stats import final_units as units
-    return units(result, LAST)
+    return stats_final_units(result, LAST)
 
 
 def compare(a, b) -> dict:
     """a minus b in final reward, with Welch's two-sided t-test over the seed units."""
-    from jaxmvd.stats import welch
     return welch(final_units(a), final_units(b))
 
 
@@ -144,7 +145,7 @@ def plot_learned(env, fixed, learned, path):
         _lines_legend(ax)
     fig.suptitle(f"Learned σ (dashed) against the paper's schedule (solid); "
                  f"{plots.runs_text(both[0].config)} per cell", fontsize="medium")
-    plots._save(fig, path)
+    plots.save(fig, path)
 
 
 def plot_switch_returns(env, cells, path):
@@ -162,13 +163,13 @@ def plot_switch_returns(env, cells, path):
         line = plots.centred_mean(mean, plots.smoothing_window(len(mean)))
         start = r.config.switch_epoch
         epochs = np.arange(1, len(mean) + 1)
-        color = plots._color(r.config.cell_name, i)
+        color = plots.color(r.config.cell_name, i)
         ax.plot(epochs[start:], line[start:], color=color, linewidth=1.5,
                 label=plots.result_label(r))
         ax.axvline(start + 0.5, color=color, linewidth=0.8, linestyle=":")
     ax.legend(fontsize="x-small", loc="lower right", title_fontsize="x-small",
               title=title + "\nswitches: from their switch epoch (dotted) on; before it, SF")
-    plots._save(fig, path)
+    plots.save(fig, path)
 
 
 def plot_reward_vs_cpu(switch_cells: dict, path):
@@ -180,7 +181,7 @@ def plot_reward_vs_cpu(switch_cells: dict, path):
         for i, r in enumerate(cells):
             s = r.summary()
             ax.errorbar(cpu_per_run(r), s["reward_mean"], yerr=s["reward_ci95"], fmt="o",
-                        capsize=4, color=plots._color(r.config.cell_name, i),
+                        capsize=4, color=plots.color(r.config.cell_name, i),
                         label=plots.result_label(r))
         # points only: the cells are different configurations, not samples of one curve
         ax.set_title(f"{plots.env_label(cells[0].config.env)}: final reward against CPU time",
@@ -189,7 +190,7 @@ def plot_reward_vs_cpu(switch_cells: dict, path):
         ax.set_ylabel(f"reward (mean of last {LAST} epochs) ± 95% CI")
         ax.grid(alpha=0.3)
         ax.legend(fontsize="x-small", loc="best")
-    plots._save(fig, path)
+    plots.save(fig, path)
 
 
 def figures_data(cells: dict) -> dict:
@@ -296,7 +297,6 @@ def answer_switch(switch_cells: dict) -> str:
 
 
 def study_md(*, fixed, learned, switch_cells, pilot, chosen, total_wall, command, epochs_info):
-    from jaxmvd.output import device_info, machine_info, versions
     m, v, d = machine_info(), versions(), device_info()
     first = next(iter(fixed.values()))["sf"].config
     lines = ["# The paper's open questions, measured", "",
@@ -379,7 +379,6 @@ def main(argv=None) -> int:
         lrs = _parse_lrs(args.pilot_lrs)
         out = Path(args.out or "docs/study")
         if not args.replace:
-            from jaxmvd.cli import check_out
             check_out(out)
         # each cell is the preset's config of its env and estimator, as `jaxmvd.run` makes it
         # (with --preset authors, MVD's branches step from s_{t+1}, SF's from s_t)
@@ -442,7 +441,6 @@ def main(argv=None) -> int:
                 switch_cells[env] = ([fixed[env][SWITCH[0]]] + switch_cells[env]
                                      + [fixed[env][SWITCH[1]]])
 
-            from jaxmvd.output import study_folder, write_json
             with study_folder(out, args.replace) as tmp:
                 for env in ENVS:
                     plot_learned(env, fixed[env], learned[env],
