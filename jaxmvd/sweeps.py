@@ -454,3 +454,4 @@ def _assemble(cfg, axes, grid, results: dict, timings: dict) -> SweepResult:
 __all__ = ["sweep", "check_sweep", "grid_configs", "SweepResult", "TerminalProgress", "LEAF_FIELDS", "STATIC_FIELDS", "RESULT_ARRAYS"]
 
 plan = _plan  # TEMP SHIM until merge (the core helper renames _plan to plan)
+assemble = _assemble  # TEMP SHIM until merge (the core helper renames _assemble to assemble)

@@ -427,13 +427,13 @@ def test_chunks_divide_the_epochs_where_they_can():
 
 
 # ----------------------------------------------------------------------------------------------
-# python -m jaxmvd.sweep
+# python -m jaxmvd.grid
 # ----------------------------------------------------------------------------------------------
 def test_sweep_writes_the_folder_table_and_figure(tmp_path):
     out, cache = tmp_path / "out", tmp_path / "xdg"
     env = dict(_env(), XDG_CACHE_HOME=str(cache))
     proc = subprocess.run(
-        _command("jaxmvd.sweep", "--env", "pendulum", "--estimator", "sf,mvd", "--actor-lr",
+        _command("jaxmvd.grid", "--env", "pendulum", "--estimator", "sf,mvd", "--actor-lr",
                  "1e-3,3e-2", "--seeds", 2, "--repeats", 1, "--epochs", 3, "--rbf-per-dim", 4,
                  "--episode-length", 30, "--out", out),
         capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
@@ -495,7 +495,7 @@ SWEEP_USAGE_ERRORS = [
 @pytest.mark.parametrize("argv, flag, text", SWEEP_USAGE_ERRORS,
                          ids=[" ".join(c[0]) for c in SWEEP_USAGE_ERRORS])
 def test_sweep_usage_errors_are_one_line(argv, flag, text, tmp_path, capsys, monkeypatch):
-    from jaxmvd.sweep import main
+    from jaxmvd.grid import main
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("JAXMVD_NO_COMPILE_CACHE", "1")
     code, out, err = _main_in_process(main, argv, capsys)
@@ -505,14 +505,16 @@ def test_sweep_usage_errors_are_one_line(argv, flag, text, tmp_path, capsys, mon
     assert list(tmp_path.iterdir()) == []
 
 
-def test_sweep_module_keeps_jaxmvd_sweep_callable():
+def test_the_grid_command_leaves_jaxmvd_sweep_the_function():
+    """The command is jaxmvd.grid; importing it leaves `jaxmvd.sweep` the library function."""
     import jaxmvd
-    import jaxmvd.sweep  # noqa: F401  (replaces the package attribute by the module)
+    import jaxmvd.grid  # noqa: F401
     from jaxmvd.sweeps import sweep as function
-    assert callable(jaxmvd.sweep)
+    assert jaxmvd.sweep is function
     with pytest.raises(ValueError, match="unknown sweep axis"):
         jaxmvd.sweep(Config(), 0, bogus=[1])
-    assert jaxmvd.sweeps.sweep is function
+    with pytest.raises(ModuleNotFoundError):
+        __import__("jaxmvd.sweep")
 
 
 def test_compile_cache_flag_and_variable_turn_it_off(tmp_path):
@@ -567,6 +569,6 @@ def test_general_flags_usage_errors(tmp_path, argv, flag):
 
 
 def test_sweep_parses_the_general_axes():
-    from jaxmvd.cli import _parse_hidden_list, parse_hidden
+    from jaxmvd.cli import parse_hidden, parse_hidden_list
     assert parse_hidden("64,64") == (64, 64) and parse_hidden("64x32") == (64, 32)
-    assert _parse_hidden_list("64x64,32") == ((64, 64), (32,))
+    assert parse_hidden_list("64x64,32") == ((64, 64), (32,))

@@ -213,7 +213,7 @@ def cli(*args, timeout=300):
 @pytest.mark.parametrize("args, message", [
     (("jaxmvd.run", "--env", "brax:inverted_pendulum", "--estimator", "sf"),
      "env BraxEnv has no observation_low/observation_high"),
-    (("jaxmvd.sweep", "--env", "lqr-4x2,pendulum", "--estimator", "mvd"),
+    (("jaxmvd.grid", "--env", "lqr-4x2,pendulum", "--estimator", "mvd"),
      "policy='rbf' needs finite observation bounds (observation_low/observation_high), which "
      "this env has not: use 'linear' or 'mlp' (sweep point env='lqr-4x2'"),
     (("jaxmvd.run", "--env", "gym:Pendulum-v1"), "unknown env 'gym:Pendulum-v1'; allowed: "),

@@ -64,7 +64,7 @@ def _fake(env="pendulum", estimator="mvd", *, seeds=4, repeats=2, epochs=500, re
 
 @pytest.fixture
 def figure(monkeypatch):
-    """The figure a plots function saved (plots._save is made to keep it open)."""
+    """The figure a plots function saved (plots.save is made to keep it open)."""
     kept = {}
 
     def keep(fig, path):
@@ -72,14 +72,14 @@ def figure(monkeypatch):
         fig.canvas.draw()
         kept["fig"] = fig
 
-    monkeypatch.setattr(plots, "_save", keep)
+    monkeypatch.setattr(plots, "save", keep)
     yield kept
     if "fig" in kept:
         plots.plt.close(kept["fig"])
 
 
 # ----------------------------------------------------------------------------------------------
-# 1-3. python -m jaxmvd.sweep with non-numeric comma lists, points with different fields, every
+# 1-3. python -m jaxmvd.grid with non-numeric comma lists, points with different fields, every
 # point checked on its own
 # ----------------------------------------------------------------------------------------------
 def test_sweep_takes_comma_lists_of_every_flag_and_writes_one_csv(tmp_path, capsys, monkeypatch):
@@ -88,7 +88,7 @@ def test_sweep_takes_comma_lists_of_every_flag_and_writes_one_csv(tmp_path, caps
     switch keeps the --switch-epoch of the other (an axis wins, every point is valid)."""
     monkeypatch.chdir(tmp_path)
     out = tmp_path / "grid"
-    code, stdout, err = _main("sweep", ["--estimator", "sf", "--switch-estimator", "none,mvd",
+    code, stdout, err = _main("grid", ["--estimator", "sf", "--switch-estimator", "none,mvd",
                                         "--switch-epoch", "2", "--sigma-schedule", "std,learn",
                                         *TINY, "--out", out], capsys)
     assert code == 0, err
@@ -116,14 +116,14 @@ def test_sweep_parses_non_numeric_comma_lists(argv, tmp_path, capsys, monkeypatc
     exists (checked last, before anything compiles)."""
     monkeypatch.chdir(tmp_path)
     (tmp_path / "taken").mkdir()
-    line = _one_line_usage(*_main("sweep", [*argv, *TINY, "--out", tmp_path / "taken"], capsys),
+    line = _one_line_usage(*_main("grid", [*argv, *TINY, "--out", tmp_path / "taken"], capsys),
                            "--out")
     assert "already exists" in line
 
 
 def test_sweep_names_the_first_invalid_point(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    line = _one_line_usage(*_main("sweep", ["--estimator", "sf,mvd", "--mvd-branch-state",
+    line = _one_line_usage(*_main("grid", ["--estimator", "sf,mvd", "--mvd-branch-state",
                                             "current,next", *TINY], capsys),
                            "--mvd-branch-state")
     assert "sweep point env='pendulum-v0', estimator='sf', mvd_branch_state='next'" in line
@@ -205,6 +205,7 @@ class _Trained(Exception):
     pass
 
 
+# written out here, not read from jaxmvd.config.PRESETS: the registry is what is checked
 PRESET_BUILDERS = {"paper": Config.paper, "authors": Config.authors_code,
                    "none": lambda env, estimator, **kw: Config(env=env, estimator=estimator,
                                                                **kw)}
@@ -220,7 +221,7 @@ def test_every_preset_means_one_config_on_every_command(preset, tmp_path, capsys
     """What `sweep`, `reproduce` and `study` would train for each (env, estimator) under
     --preset P is P's Config of that cell (the trainings are stopped before compiling)."""
     import jaxmvd.reproduce as reproduce
-    import jaxmvd.sweep as sweep_cli
+    import jaxmvd.grid as sweep_cli
 
     monkeypatch.chdir(tmp_path)
 
@@ -239,7 +240,7 @@ def test_every_preset_means_one_config_on_every_command(preset, tmp_path, capsys
             raise KeyboardInterrupt
 
         monkeypatch.setattr(sweep_cli, "train_sweep", sweep_train)
-        code, _, err = _main("sweep", ["--env", env, "--estimator", "sf,mvd", *flags], capsys)
+        code, _, err = _main("grid", ["--env", env, "--estimator", "sf,mvd", *flags], capsys)
         assert code == 130, err
         for kind in ("sf", "mvd"):
             want = _expected(preset, env, kind)
@@ -299,14 +300,14 @@ def test_run_trains_the_presets_config(preset, env, tmp_path, capsys, monkeypatc
 
 def test_docs_list_every_preset_for_the_sweep():
     text = (ROOT / "docs" / "cli.md").read_text()
-    section = text.split("## `python -m jaxmvd.sweep`")[1].split("\n## ")[0]
+    section = text.split("## `python -m jaxmvd.grid`")[1].split("\n## ")[0]
     assert "`--preset paper|authors|none`" in section
 
 
 # ----------------------------------------------------------------------------------------------
 # 5. The memory error names the flags that set the size; --max-memory raises the limit
 # ----------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("module", ["sweep", "run"])
+@pytest.mark.parametrize("module", ["grid", "run"])
 def test_memory_error_names_the_size_flags(module, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     line = _one_line_usage(*_main(module, ["--seeds", "100000000"], capsys), "--seeds")
@@ -327,14 +328,14 @@ def test_memory_error_names_the_size_flags(module, tmp_path, capsys, monkeypatch
 
 def test_sweep_memory_error_says_the_points_run_in_groups(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    line = _one_line_usage(*_main("sweep", ["--actor-lr", "1e-4,3e-4", "--seeds", "100000000"],
+    line = _one_line_usage(*_main("grid", ["--actor-lr", "1e-4,3e-4", "--seeds", "100000000"],
                                   capsys), "--seeds")
     assert "for one point (the sweep's 2 points run in groups that fit)" in line
 
 
 def test_max_memory_must_be_a_positive_number(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    line = _one_line_usage(*_main("sweep", ["--max-memory", "0"], capsys), "--max-memory")
+    line = _one_line_usage(*_main("grid", ["--max-memory", "0"], capsys), "--max-memory")
     assert "must be a number of GiB > 0" in line
 
 
@@ -372,9 +373,9 @@ def test_one_seed_says_why_there_is_no_interval(tmp_path, capsys, monkeypatch):
 
 def test_sweep_table_says_why_there_is_no_interval():
     from jaxmvd.cli import NO_CI_NOTE, sweep_table
-    from jaxmvd.sweeps import _assemble
+    from jaxmvd.sweeps import assemble
     r = _fake(seeds=1, repeats=1, epochs=5)
-    grid = _assemble(r.config, {"actor_lr": (1e-4,)}, (1,), {(0,): r},
+    grid = assemble(r.config, {"actor_lr": (1e-4,)}, (1,), {(0,): r},
                      dict(compile_seconds=0, run_seconds=0, cpu_seconds=0))
     lines = sweep_table(grid)
     assert "± n/a" in lines[1] and "nan" not in " ".join(lines).lower()
@@ -464,12 +465,12 @@ def test_variance_legend_is_below_the_axes(figure):
 
 
 def test_sensitivity_ticks_are_the_swept_values(figure):
-    from jaxmvd.sweeps import _assemble
+    from jaxmvd.sweeps import assemble
     lrs = (3e-5, 1e-4, 3e-4)
     results = {(0, i): _fake(estimator="sf", actor_lr=lr, seed=i, epochs=120)
                for i, lr in enumerate(lrs)}
     cfg = results[(0, 0)].config
-    grid = _assemble(cfg, {"estimator": ("sf",), "actor_lr": lrs}, (1, 3), results,
+    grid = assemble(cfg, {"estimator": ("sf",), "actor_lr": lrs}, (1, 3), results,
                      dict(compile_seconds=0, run_seconds=0, cpu_seconds=0))
     plots.plot_sensitivity(grid, "unused.png")
     ax = figure["fig"].axes[0]
