@@ -301,7 +301,7 @@ def test_run_trains_the_presets_config(preset, env, tmp_path, capsys, monkeypatc
 def test_docs_list_every_preset_for_the_sweep():
     text = (ROOT / "docs" / "cli.md").read_text()
     section = text.split("## `python -m jaxmvd.grid`")[1].split("\n## ")[0]
-    assert "`--preset paper|authors|none`" in section
+    assert "`--preset paper|authors|a2c|none`" in section
 
 
 # ----------------------------------------------------------------------------------------------
