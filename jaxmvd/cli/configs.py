@@ -10,13 +10,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from jaxmvd.cli.flags import UsageError, flag_of, one_line
 from jaxmvd.config import MAX_WEIGHT_BYTES, PRESETS, Config
 from jaxmvd.distributed import parse_address
 from jaxmvd.spec import WeightMemoryError
 from jaxmvd.sweeps import check_sweep
 from jaxmvd.trainer import check
 
-from jaxmvd.cli.flags import UsageError, flag_of, one_line
 
 DEFAULT_PRESET = "paper"
 

@@ -7,11 +7,10 @@ import os
 import sys
 
 from jaxmvd import backend, distributed
-from jaxmvd.output import atomic_folder
-
 from jaxmvd.cli.configs import resolve_preset
 from jaxmvd.cli.flags import EXIT_ERROR, EXIT_INTERRUPTED, EXIT_USAGE, UsageError, one_line
 from jaxmvd.cli.progress import quiet_nan_statistics, terminate_as_interrupt
+from jaxmvd.output import atomic_folder
 
 
 def usage_exit(prog: str, err: UsageError) -> int:

@@ -13,13 +13,13 @@ import warnings
 import jax
 
 from jaxmvd import distributed
+from jaxmvd.cli.flags import TARGET_CHUNKS
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
 from jaxmvd.labels import plural, runs_text
 from jaxmvd.result import DIVERGENCE_BOUND
 from jaxmvd.sweeps import plan, sweep
 from jaxmvd.trainer import train
 
-from jaxmvd.cli.flags import TARGET_CHUNKS
 
 PROGRESS_SECONDS = 2.0    # at most one progress line this often (the first and last always)
 

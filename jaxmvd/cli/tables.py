@@ -6,6 +6,7 @@ import math
 
 from jaxmvd.cli.flags import show
 
+
 NO_CI = "n/a"
 NO_CI_NOTE = ("± n/a: a 95% CI needs at least 2 seeds (or, with --seeds 1, 2 repeats) whose "
               "runs did not diverge")
