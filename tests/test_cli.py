@@ -372,7 +372,9 @@ def test_single_estimator_folder_has_plain_keys_and_no_nan_in_summary(tmp_path):
         output.write_run(tmp, [result], seed=7, command=["test"])
     folder = tmp_path / "run"
     with np.load(folder / "results.npz") as data:
-        assert set(data.files) == {"estimators", *output.ARRAYS}
+        # the arrays this Result has (no sigma: None fields are not written)
+        assert set(data.files) == {"estimators", "returns", "eval_returns", "grad_variance",
+                                   "diverged_epoch", "actor_weights", "critic_weights"}
         assert data["returns"].shape == (3, 2, 120)
         assert data["diverged_epoch"][1, 0] == 30
     summary = json.loads((folder / "summary.json").read_text(),
