@@ -455,6 +455,3 @@ def assemble(cfg, axes, grid, results: dict, timings: dict) -> SweepResult:
 __all__ = ["sweep", "check_sweep", "grid_configs", "plan", "assemble", "SweepResult",
            "TerminalProgress", "LEAF_FIELDS", "STATIC_FIELDS", "RESULT_ARRAYS"]
 
-
-# re-export for the cli helper, removed at merge (cli.py imports the old name)
-_plan = plan

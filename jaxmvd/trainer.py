@@ -37,10 +37,6 @@ from jaxmvd import algorithms, backend, distributed
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
 from jaxmvd.result import Result
 from jaxmvd.spec import env_spec
-# re-export for the cli helper, removed at merge: cli.py imports DIVERGENCE_BOUND and
-# WeightMemoryError from here (their homes: jaxmvd.result, jaxmvd.spec)
-from jaxmvd.result import DIVERGENCE_BOUND  # noqa: F401
-from jaxmvd.spec import WeightMemoryError  # noqa: F401
 
 
 def check(cfg: Config, env=None, max_weight_bytes: int = MAX_WEIGHT_BYTES):
