@@ -148,12 +148,80 @@ def centred_mean(x: np.ndarray, window: int) -> np.ndarray:
     return np.where(finite, out, np.nan)   # an epoch with no value stays a gap
 
 
-def _band(ax, epochs, lo, hi, color, alpha=0.15, edge_alpha=0.75):
+def _band(ax, epochs, lo, hi, color, alpha=0.15, edge_alpha=0.75, limits=None):
     """A 95% band: a light fill with an outline in the colour, so that where two estimators'
-    bands overlap both edges stay visible (not one blended colour)."""
+    bands overlap both edges stay visible (not one blended colour). limits: the axis' y range;
+    the band is cut at it, and where it leaves it a triangle at the edge (as
+    `draw_clipped_errorbar`'s) marks the epoch of its furthest end, that end's value written."""
     from matplotlib.colors import to_rgba
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    if limits is not None:
+        for ends, above in ((hi, True), (lo, False)):
+            beyond = (ends > limits[1]) if above else (ends < limits[0])
+            beyond &= np.isfinite(ends)
+            if beyond.any():
+                i = int(np.nanargmax(np.where(beyond, ends if above else -ends, -np.inf)))
+                _mark_off_axis(ax, np.asarray(epochs)[i], limits[1] if above else limits[0],
+                               above, color, f"{ends[i]:.3g}")
+        lo, hi = np.clip(lo, *limits), np.clip(hi, *limits)
     ax.fill_between(epochs, lo, hi, facecolor=to_rgba(color, alpha),
                     edgecolor=to_rgba(color, edge_alpha), linewidth=0.6)
+
+
+def _mark_off_axis(ax, x, edge, above: bool, color, text, size=7) -> None:
+    """A triangle at the y range's edge `edge` (data coordinates), pointing out of the axes,
+    with `text` beside it: what lies beyond the axis there."""
+    ax.plot([x], [edge], marker="^" if above else "v", markersize=size, color=color,
+            linestyle="none", clip_on=False, zorder=4)
+    ax.annotate(text, (x, edge), xytext=(4, -9 if above else 3), textcoords="offset points",
+                ha="left", fontsize="x-small", color=color, annotation_clip=False)
+
+
+def draw_clipped_errorbar(ax, x, y, half, lo=None, hi=None, *, color, marker="o",
+                          markersize=4, capsize=3, linewidth=1.5, label=None):
+    """Error bars y ± half at x that never leave the y range [lo, hi] (default: the axes'
+    current range, which is then fixed). A bar end beyond the range stops at its edge under a
+    triangle pointing out, its half-width written ("±2.98e+03"); a point beyond the range is a
+    larger triangle at the edge with its value written. Ends inside have caps. marker=None
+    draws no point inside the range (a bar chart's bar, or the caller's line, shows it).
+    Non-finite y is skipped, a non-finite half draws no bar. Returns the mask of the points
+    inside the range."""
+    from matplotlib.collections import LineCollection
+    if lo is None or hi is None:
+        cur = ax.get_ylim()
+        lo, hi = cur[0] if lo is None else lo, cur[1] if hi is None else hi
+    ax.set_ylim(lo, hi)
+    x, y = np.atleast_1d(np.asarray(x, float)), np.atleast_1d(np.asarray(y, float))
+    half = np.broadcast_to(np.asarray(half, float), y.shape)
+    inside = np.isfinite(y) & (y >= lo) & (y <= hi)
+    segments, caps = [], []
+    for xi, yi, hi_, ins in zip(x, y, half, inside):
+        if not np.isfinite(yi):
+            continue
+        if not ins:
+            _mark_off_axis(ax, xi, hi if yi > hi else lo, yi > hi, color, f"{yi:.3g}",
+                           size=9)
+        if not (np.isfinite(hi_) and hi_ > 0):
+            continue
+        a, b = yi - hi_, yi + hi_
+        if b < lo or a > hi:
+            continue
+        segments.append([(xi, max(a, lo)), (xi, min(b, hi))])
+        for end, beyond, above in ((a, a < lo, False), (b, b > hi, True)):
+            if not beyond:
+                caps.append((xi, end))
+            elif ins:
+                _mark_off_axis(ax, xi, hi if above else lo, above, color, f"±{hi_:.3g}")
+    if segments:
+        ax.add_collection(LineCollection(segments, colors=[color], linewidths=linewidth,
+                                         zorder=3), autolim=False)
+    for cx, cy in caps if capsize else ():   # one artist per cap: no line joins two points
+        ax.plot([cx], [cy], marker="_", linestyle="none", markersize=2 * capsize,
+                markeredgewidth=linewidth, color=color, zorder=3)
+    if marker is not None and inside.any():
+        ax.plot(x[inside], y[inside], marker=marker, markersize=markersize, linestyle="none",
+                color=color, label=label, zorder=4)
+    return inside
 
 
 def plot_returns(results: Sequence, path, *, window=None, title=None,
@@ -185,20 +253,33 @@ def draw_returns(results: Sequence, ax, *, window=None, title=None,
     """The returns panel of `plot_returns`, into the axes `ax`: per epoch, the mean over the CI
     units (each seed's repeats averaged, diverged runs left out) and its 95% band, both under a
     short centred average (`window` epochs, default `smoothing_window`), which does not lag."""
-    means, halves, w = [], [], window
+    means, halves, w, drawn = [], [], window, []
     for i, res in enumerate(results):
         kind = res.config.cell_name
         color = _color(kind, i)
-        mean, half = mean_ci_per_epoch(res.returns, res.diverged_epoch < 0)
+        ok = res.diverged_epoch < 0
+        mean, half = mean_ci_per_epoch(res.returns, ok)
         w = smoothing_window(len(mean)) if window is None else max(1, int(window))
         mean_s, lo, hi = (centred_mean(v, w) for v in (mean, mean - half, mean + half))
         means.append(mean_s), halves.append((hi - lo) / 2)
         epochs = res.env_steps[0, 0] if env_steps else np.arange(1, len(mean) + 1)
-        _band(ax, epochs, lo, hi, color)
+        drawn.append((res, color, epochs, mean_s, lo, hi))
+    cfg = results[0].config
+    limits = _limits(means, halves)
+    ax.set_ylim(limits)
+    beyond = []   # the estimators whose band leaves every healthy run's (smoothed) returns
+    for res, color, epochs, mean_s, lo, hi in drawn:
+        _band(ax, epochs, lo, hi, color, limits=limits)
         ax.plot(epochs, mean_s, color=color, linewidth=1.8, linestyle=_style(res),
                 label=result_label(res))
-    cfg = results[0].config
-    ax.set_ylim(_limits(means, halves))
+        runs = res.returns[res.diverged_epoch < 0].reshape(-1, len(mean_s))
+        if len(runs):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                top, foot = (centred_mean(f(runs, axis=0), 1) for f in (np.nanmax, np.nanmin))
+            with np.errstate(invalid="ignore"):
+                if np.any(hi > top + 1e-9 * np.abs(top)) or np.any(lo < foot - 1e-9 * np.abs(foot)):
+                    beyond.append(result_label(res))
     ax.set_title(title or f"{env_label(cfg.env)}: training return\n{runs_text(cfg)}",
                  fontsize="medium")
     ax.set_xlabel("env steps of training (branch steps included)" if env_steps else
@@ -207,15 +288,31 @@ def draw_returns(results: Sequence, ax, *, window=None, title=None,
     ax.set_ylabel("episode return")
     ax.grid(alpha=0.3)
     smooth = f", centred {w}-epoch average" if w and w > 1 else ""
-    ax.legend(fontsize="small", loc="best", title_fontsize="x-small",
-              title=f"line: mean over runs per epoch{smooth}\nband: its 95% CI over seeds")
+    caption = f"line: mean over runs per epoch{smooth}\nband: its 95% CI over seeds"
+    if beyond:
+        caption += ("\n" + ", ".join(beyond) + ": band beyond every run's return at some "
+                    f"epochs\n(a t interval over {cfg.num_seeds} seeds; not a range of returns)")
+    caption += left_out_text(results)
+    ax.legend(fontsize="small", loc="best", title_fontsize="x-small", title=caption)
+
+
+def left_out_text(results: Sequence, labels=None) -> str:
+    """'\\nSF: 1 of 6 runs left out (diverged)' per Result with diverged runs (a line each), ''
+    if none: the figures' means and bands are over the healthy runs only."""
+    parts = []
+    for i, res in enumerate(results):
+        k, n = int(np.sum(res.diverged_epoch >= 0)), int(np.size(res.diverged_epoch))
+        if k:
+            label = result_label(res) if labels is None else labels[i]
+            parts.append(f"\n{label}: {k} of {n} runs left out (diverged)")
+    return "".join(parts)
 
 
 def draw_sigma(results: Sequence, ax, *, title=None) -> None:
     """The policy's std at the start of each epoch (mean ± 95% CI over the CI units), one line per
     Result that learns it; Results on the same schedule share one line (their sigma is the
     same), labelled with all their estimators."""
-    means, halves, schedules = [], [], []   # schedules: [mean, schedule name, [labels]]
+    means, halves, schedules, bands = [], [], [], []   # schedules: [mean, name, [labels]]
     for i, res in enumerate(results):
         kind = res.config.cell_name
         color = _color(kind, i)
@@ -233,26 +330,31 @@ def draw_sigma(results: Sequence, ax, *, title=None) -> None:
                 same[2].append(estimator_label(kind))
             continue
         means.append(mean), halves.append(half)
+        bands.append((res, kind, color, mean, half))
+    cfg = results[0].config
+    lims = _limits(means, halves)
+    if lims is not None:
+        lims = (min(lims[0], cfg.sigma_final * 0.9), lims[1])
+        ax.set_ylim(lims)
+    for res, kind, color, mean, half in bands:
         epochs = np.arange(1, len(mean) + 1)
-        _band(ax, epochs, mean - half, mean + half, color)
+        _band(ax, epochs, mean - half, mean + half, color, limits=lims)
         ax.plot(epochs, mean, color=color, linewidth=1.5, linestyle=_style(res),
                 label=f"{estimator_label(kind)} (learned): mean ± 95% CI")
     for j, (mean, name, labels) in enumerate(schedules):
         epochs = np.arange(1, len(mean) + 1)
         ax.plot(epochs, mean, color="black" if j == 0 else f"C{7 + j}", linewidth=1.5,
                 label=f"{name} schedule ({', '.join(labels)})")
-    cfg = results[0].config
     ax.axhline(cfg.sigma_final, color="black", linewidth=0.8, linestyle=":",
                label=f"sigma_final = {cfg.sigma_final:g} (the learned sigma's floor)")
-    lims = _limits(means, halves)
-    if lims is not None:
-        ax.set_ylim(min(lims[0], cfg.sigma_final * 0.9), lims[1])
     ax.set_title(title or f"{env_label(cfg.env)}: policy std σ per epoch\n{runs_text(cfg)}",
                  fontsize="medium")
     ax.set_xlabel("epoch (training episode)")
     ax.set_ylabel("σ at the start of the epoch")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize="small", loc="best")
+    note = left_out_text([r for r in results if r.sigma is not None])
+    ax.legend(fontsize="small", loc="best", title=note.strip() or None,
+              title_fontsize="x-small")
 
 
 def plot_grad_variance(results: Sequence, path, *, title=None, labels=None) -> None:
@@ -353,30 +455,49 @@ def plot_gradient_truth(results: Sequence, path, *, title=None) -> None:
     whole-episode estimate (solid) and of the training episode's summed direction (dotted); right,
     the probe's SNR ||mean|| / sqrt(tr Cov) (`grad_snr_norm`) on a log axis. Lines: mean over the
     CI units (geometric for the SNR), bands their 95% CI."""
-    fig, (left, right) = plt.subplots(1, 2, figsize=(2 * FIGSIZE[0], FIGSIZE[1]))
-    for i, res in enumerate(r for r in results if has_truth(r)):
+    from matplotlib.ticker import MaxNLocator
+    truth = [r for r in results if has_truth(r)]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(2 * FIGSIZE[0], FIGSIZE[1] + 1.0))
+    undefined = []   # lines whose first epochs have no value: the estimate was the zero vector
+    for i, res in enumerate(truth):
         color, label = _color(res.config.cell_name, i), result_label(res)
         ok = res.diverged_epoch < 0
         for attr, style, what in (("probe_cosine", "-", "probe mean"),
                                   ("grad_cosine", ":", "training episode")):
             mean, half = mean_ci_per_epoch(getattr(res, attr), ok)
             epochs = np.arange(1, len(mean) + 1)
-            if style == "-":
+            if style == "-":   # a cosine lies in [-1, 1]: its band is cut there, inside the axis
                 left.fill_between(epochs, np.clip(mean - half, -1, 1),
                                   np.clip(mean + half, -1, 1), color=color, alpha=0.2,
                                   linewidth=0)
             left.plot(epochs, mean, color=color, linestyle=style, linewidth=1.2,
                       label=f"{label}: {what}")
+            finite = np.flatnonzero(np.isfinite(mean))
+            if finite.size and finite[0] > 0:
+                undefined.append(f"{label} {what}: {_epoch_ranges(np.arange(1, finite[0] + 1))}")
     cfg = results[0].config
     left.axhline(0.0, color="black", linewidth=0.6)
     left.set_ylim(-1.05, 1.05)
     left.set_xlabel("epoch (training episode)")
     left.set_ylabel("cosine with the true dJ/d(K, b)")
-    left.set_title(f"{env_label(cfg.env)}: direction against the truth", fontsize="medium")
+    left.set_title(f"{env_label(cfg.env)}: direction against the truth\n{runs_text(cfg)}",
+                   fontsize="medium")
     left.grid(alpha=0.3)
-    left.legend(fontsize="small", loc="best")
-    draw_log_variance([r for r in results if has_truth(r)], right, "grad_snr_norm",
+    caption = ("line: mean over runs per epoch; band: its 95% CI over seeds (probe mean; "
+               "cut at ±1)")
+    if undefined:
+        import textwrap
+        caption += "\n" + textwrap.fill(
+            "undefined (zero direction: the estimate is exactly 0, e.g. MVD at V = 0, μ = 0, "
+            "where Q+ - Q- = 0): " + "; ".join(undefined), 95)
+    caption += left_out_text(truth)
+    left.legend(fontsize="x-small", loc="upper center", bbox_to_anchor=(0.5, -0.16),
+                ncol=2 if len(truth) > 1 else 1, title=caption, title_fontsize="x-small",
+                frameon=False)
+    draw_log_variance(truth, right, "grad_snr_norm",
                       title=f"signal-to-noise ratio of the episode estimates\n{runs_text(cfg)}")
+    for ax in (left, right):
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     if title:
         fig.suptitle(title)
     _save(fig, path)
@@ -410,7 +531,7 @@ def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, tit
     dJ/dsigma) on a log axis into `ax`; Results without it are skipped. labels: as for
     `plot_grad_variance`. The y range is the lines' bulk (`bulk_log_limits`): the data is all
     drawn, and the legend's title names the epochs that fall outside the range."""
-    means, halves, names = [], [], []
+    means, halves, names, drawn = [], [], [], []
     for i, res in enumerate(results):
         kind = res.config.cell_name
         color = _color(kind, i)
@@ -424,16 +545,21 @@ def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, tit
             log_var = np.where(values > 0, np.log10(values), np.nan)
         mean, half = mean_ci_per_epoch(log_var, res.diverged_epoch < 0)
         means.append(mean), halves.append(half), names.append(label)
-        epochs = np.arange(1, len(mean) + 1)
-        _band(ax, epochs, 10 ** (mean - half), 10 ** (mean + half), color, edge_alpha=0.4)
-        ax.plot(epochs, 10 ** mean, color=color, linewidth=1.2, linestyle=style, label=label)
+        drawn.append((res, color, style, label, mean, half))
     cfg = results[0].config
     what, quantity = LOG_LINES[attr]
     ax.set_yscale("log")
     limits = bulk_log_limits(means, halves)
-    caption = "line: geometric mean over runs per epoch; band: its 95% CI over seeds"
     if limits is not None:
         ax.set_ylim(10.0 ** limits[0], 10.0 ** limits[1])
+    for res, color, style, label, mean, half in drawn:
+        epochs = np.arange(1, len(mean) + 1)
+        _band(ax, epochs, 10 ** (mean - half), 10 ** (mean + half), color, edge_alpha=0.4,
+              limits=None if limits is None else (10.0 ** limits[0], 10.0 ** limits[1]))
+        ax.plot(epochs, 10 ** mean, color=color, linewidth=1.2, linestyle=style, label=label)
+    caption = "line: geometric mean over runs per epoch; band: its 95% CI over seeds"
+    caption += left_out_text([r for r, *_ in drawn], [d[3] for d in drawn])
+    if limits is not None:
         clipped = clipped_text(names, means, limits)
         if clipped:
             import textwrap
@@ -547,28 +673,17 @@ def plot_sensitivity(result, path, *, last: int = 100, title=None) -> None:
                 ax.set_ylim(limits)
             for kind, color, at, y, h, line in drawn:
                 inside = np.isfinite(y) & (y >= limits[0]) & (y <= limits[1])
-                ax.errorbar(at, np.where(inside, y, np.nan),
-                            yerr=np.where(inside & np.isfinite(h), h, 0.0), color=color,
-                            marker="o", markersize=4, capsize=3, linewidth=1.5,
-                            label=estimator_label(kind))
+                ax.plot(at, np.where(inside, y, np.nan), color=color, marker="o",
+                        markersize=4, linewidth=1.5, label=estimator_label(kind))
+                if np.all(np.isfinite(limits)):   # bars cut at the axis, points off it marked
+                    draw_clipped_errorbar(ax, at, y, h, *limits, color=color, marker=None)
                 for x, yy, ins, row in zip(at, y, inside, line):
                     if row is None:
                         continue
-                    where = (x, yy) if ins else None
-                    if np.isfinite(yy) and not ins:  # off the scale: a triangle at the edge
-                        edge = 0.04 if yy < limits[0] else 0.96
-                        where = (x, edge)
-                        ax.plot([x], [edge], marker="v" if yy < limits[0] else "^",
-                                markersize=9, color=color, linestyle="none",
-                                transform=ax.get_xaxis_transform())
-                        ax.annotate(f"{yy:.3g}", (x, edge), xycoords=("data", "axes fraction"),
-                                    xytext=(-8, 4 if edge < 0.5 else -12),
-                                    textcoords="offset points", ha="right",
-                                    fontsize="x-small", color=color)
                     if row["diverged_runs"] and np.isfinite(yy):
-                        ax.plot([where[0]], [where[1]], marker="o", markersize=12,
-                                markerfacecolor="none", markeredgecolor="red", linestyle="none",
-                                transform=ax.transData if ins else ax.get_xaxis_transform(),
+                        ax.plot([x], [yy if ins else float(np.clip(yy, *limits))], marker="o",
+                                markersize=12, markerfacecolor="none", markeredgecolor="red",
+                                linestyle="none", clip_on=False,
                                 label=None if "some" in marked else "some runs diverged")
                         marked.add("some")
                     elif not np.isfinite(yy):
@@ -597,7 +712,7 @@ def plot_sensitivity(result, path, *, last: int = 100, title=None) -> None:
 
 
 __all__ = ["plot_returns", "plot_grad_variance", "plot_sigma_grad_variance", "plot_grad_snr",
-           "plot_gradient_truth",
+           "plot_gradient_truth", "draw_clipped_errorbar", "left_out_text",
            "plot_unbiased_grad_variance", "plot_sensitivity",
            "draw_returns", "draw_sigma", "draw_log_variance", "learns_sigma", "result_label",
            "rolling_mean", "centred_mean", "smoothing_window", "mean_ci_per_epoch",
