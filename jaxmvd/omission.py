@@ -81,6 +81,16 @@ PILOT_SEEDS = 3
 PILOT_KEY = 1000
 LAST_FRACTION = 0.2
 ALPHA = 0.05
+# When a comparison supports no conclusion ("inconclusive", never "can do without"): either cell
+# has fewer than MIN_EPOCHS epochs (its final return is the mean of a handful of the first
+# epochs), or the test finds no difference and the minimal detectable effect (`mde`: two-sided
+# ALPHA, POWER, the pooled SD over the seeds) exceeds the effect of interest, EFFECT_OF_INTEREST
+# times the full baseline's |final return|.
+MIN_EPOCHS = 10
+POWER = 0.8
+EFFECT_OF_INTEREST = 0.25
+# A run with a smaller budget or fewer seeds is a smoke test of the command, not the study.
+SMOKE_SEEDS = 5
 
 
 def build_parser():
@@ -184,7 +194,42 @@ def holm(pvalues: list) -> list:
     return out.tolist()
 
 
-def verdict(diff: float, p_adj: float, raw: float) -> str:
+def mde(a, b, alpha: float = ALPHA, power: float = POWER) -> float:
+    """The minimal detectable effect of a two-sample t-test of a against b: the difference in
+    means detected with probability `power` at two-sided level `alpha`, (t_{1-alpha/2} +
+    t_{power}) * s_pooled * sqrt(1/n_a + 1/n_b), df = n_a + n_b - 2; NaN below 2 per side."""
+    from scipy import stats
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    a, b = a[np.isfinite(a)], b[np.isfinite(b)]
+    if a.size < 2 or b.size < 2:
+        return math.nan
+    df = a.size + b.size - 2
+    pooled = math.sqrt(((a.size - 1) * a.var(ddof=1) + (b.size - 1) * b.var(ddof=1)) / df)
+    return float((stats.t.ppf(1 - alpha / 2, df) + stats.t.ppf(power, df)) * pooled
+                 * math.sqrt(1 / a.size + 1 / b.size))
+
+
+def inconclusive(row: dict, full: dict) -> str:
+    """Why the comparison of `row` with its `full` baseline supports no conclusion (the rule
+    above MIN_EPOCHS), '' where it does."""
+    short = min(row["epochs"], full["epochs"])
+    if short < MIN_EPOCHS:
+        return f"too short: {short} epochs < {MIN_EPOCHS}"
+    p = row.get("p_holm", math.nan)
+    if math.isfinite(p) and p < ALPHA:
+        return ""
+    interest = EFFECT_OF_INTEREST * abs(full["final_mean"])
+    if not math.isfinite(row.get("mde", math.nan)):
+        return "too few seeds to tell"
+    if row["mde"] > interest:
+        return (f"too noisy: detectable effect {row['mde']:.3g} > "
+                f"{int(EFFECT_OF_INTEREST * 100)}% of |full| = {interest:.3g}")
+    return ""
+
+
+def verdict(diff: float, p_adj: float, raw: float, why: str = "") -> str:
+    if why:
+        return f"inconclusive ({why}; Welch p = {raw:.2g}, Holm {p_adj:.2g})"
     if not math.isfinite(p_adj):
         return "too few seeds to tell"
     if p_adj >= ALPHA:
@@ -225,12 +270,15 @@ def tabulate(results: dict) -> dict:
         if r.grad_cosine is not None:
             row["cosine_mean"], row["cosine_ci95"] = _mean_ci(cosine_units(r))
         if ab != "full":
-            test = welch(units, final_units(results[task, k, "full"]))
-            row.update(diff=test["diff"], p=test["p"])
+            base = final_units(results[task, k, "full"])
+            test = welch(units, base)
+            row.update(diff=test["diff"], p=test["p"], mde=mde(units, base))
         rows[task, k, ab] = row
     keys = [key for key, row in rows.items() if "p" in row]
     for key, adj in zip(keys, holm([rows[key]["p"] for key in keys])):
         rows[key]["p_holm"] = adj
+    for key in keys:
+        rows[key]["inconclusive"] = inconclusive(rows[key], rows[key[0], key[1], "full"])
     return rows
 
 
@@ -262,18 +310,18 @@ def _ablation_bars(task: str, rows: dict, value: str, path, ylabel: str, title: 
         spread = max(q3 - q1, 1e-9 + 0.1 * abs(np.median(means)))
         lo, hi = min(0.0, q1 - 3 * spread), max(0.0, q3 + 3 * spread)
         ylim = (lo, hi)
+    from jaxmvd.plots import draw_clipped_errorbar
+    ax.set_ylim(*ylim)
     for j, k in enumerate(ESTIMATORS):
         mine = [b for b in bars if b[4] == k]
         if not mine:
             continue
         ax.bar([b[0] for b in mine], [float(np.clip(b[1], *ylim)) for b in mine], width,
-               yerr=[b[2] if ylim[0] <= b[1] <= ylim[1] else 0.0 for b in mine], capsize=3,
                color=_color(k, j), alpha=0.85, label=k.upper())
-        for x, m, *_ in mine:
-            if not ylim[0] <= m <= ylim[1]:
-                ax.text(x, float(np.clip(m, *ylim)), f"{m:.3g}", rotation=90, fontsize="x-small",
-                        ha="center", va="top" if m > ylim[1] else "bottom", color="white")
-    ax.set_ylim(*ylim)
+        # whiskers cut at the axis, a bar or whisker beyond it marked with its value
+        draw_clipped_errorbar(ax, [b[0] for b in mine], [b[1] for b in mine],
+                              [b[2] for b in mine], *ylim, color="black", marker=None,
+                              linewidth=1.0)
     ax.set_xticks(range(len(names)))
     ax.set_xticklabels(names, rotation=20, fontsize="small")
     ax.set_ylabel(ylabel)
@@ -326,16 +374,19 @@ def _fmt(m, h):
 
 
 def answers(rows: dict, tasks) -> dict:
-    """Per estimator and ablation: on how many tasks it made no detectable difference, was
-    worse or better (Holm-adjusted Welch tests against the full baseline)."""
+    """Per estimator and ablation: on which tasks it made no detectable difference, was
+    worse or better (Holm-adjusted Welch tests against the full baseline), or supports no
+    conclusion ("inconclusive": `inconclusive`'s rule, a row's "inconclusive" reason)."""
     out = {}
     for k in ESTIMATORS:
         for ab in list(ABLATIONS)[1:] + ["all off"]:
-            counts = dict(worse=[], better=[], same=[], na=[])
+            counts = dict(worse=[], better=[], same=[], na=[], inconclusive=[])
             for task in tasks:
                 row = rows.get((task, k, ab))
                 if row is None:
                     counts["na"].append(task)
+                elif row.get("inconclusive"):
+                    counts["inconclusive"].append(task)
                 elif not math.isfinite(row.get("p_holm", math.nan)) or row["p_holm"] >= ALPHA:
                     counts["same"].append(task)
                 else:
@@ -349,17 +400,22 @@ def _names(tasks) -> str:
 
 
 def answer_text(rows: dict, tasks) -> str:
+    """The answer per estimator. "Can do without" a technique only where some task tells (not
+    inconclusive) and none is worse without it; the inconclusive tasks are listed apart."""
     a = answers(rows, tasks)
     lines = []
     for k in ESTIMATORS:
         keep = [ab for ab in list(ABLATIONS)[1:] if a[k, ab]["na"] != list(tasks)]
-        none_hurt = [ab for ab in keep if not a[k, ab]["worse"]]
-        hurt = [ab for ab in keep if a[k, ab]["worse"]]
+        told = [ab for ab in keep if a[k, ab]["same"] or a[k, ab]["worse"] or a[k, ab]["better"]]
+        none_hurt = [ab for ab in told if not a[k, ab]["worse"]]
+        hurt = [ab for ab in told if a[k, ab]["worse"]]
+        unknown = [ab for ab in keep if a[k, ab]["inconclusive"]]
         lines.append(
             f"- **{k.upper()}** can do without "
             + (", ".join(f"*{TECHNIQUE[ab]}*" for ab in none_hurt) if none_hurt
                else "none of them")
-            + " (no task worse at the Holm-adjusted 5% level); "
+            + " (no task worse at the Holm-adjusted 5% level"
+            + (", of the tasks whose comparison is conclusive" if unknown else "") + "); "
             + ("it needs " + "; ".join(f"*{TECHNIQUE[ab]}* (worse without it on "
                                       f"{_names(a[k, ab]['worse'])})"
                                       for ab in hurt) if hurt else "removing none of them "
@@ -368,8 +424,35 @@ def answer_text(rows: dict, tasks) -> str:
                       for ab in keep if a[k, ab]["better"])
             + f". With all of them off it is worse on {_names(a[k, 'all off']['worse'])}"
             + (f" and better on {_names(a[k, 'all off']['better'])}"
-               if a[k, "all off"]["better"] else "") + ".")
+               if a[k, "all off"]["better"] else "") + "."
+            + ("" if not unknown and not a[k, "all off"]["inconclusive"] else
+               " Inconclusive: " + "; ".join(
+                   ("all off" if ab == "all off" else f"without *{TECHNIQUE[ab]}*") + " on "
+                   + ", ".join(f"{_names([t])} ({rows[t, k, ab]['inconclusive']})"
+                               for t in a[k, ab]["inconclusive"])
+                   for ab in unknown + ["all off"] * bool(a[k, "all off"]["inconclusive"]))
+               + "."))
     return "\n".join(lines)
+
+
+def rule_text() -> str:
+    """The rule that makes a comparison inconclusive, in words (OMISSION.md states it)."""
+    return (f"A comparison is *inconclusive* (listed as such, never as \"can do without\") "
+            f"when either cell has fewer than {MIN_EPOCHS} epochs, or when the test finds no "
+            "difference and its minimal detectable effect (two-sided alpha "
+            f"{ALPHA:g}, power {POWER:g}, pooled SD over the seeds: (t_0.975 + t_0.8) x s_pooled "
+            f"x sqrt(1/n1 + 1/n2)) exceeds the effect of interest, "
+            f"{int(EFFECT_OF_INTEREST * 100)}% of the full baseline's |final return|.")
+
+
+def is_smoke(seeds: int, budget_scale: float) -> bool:
+    return budget_scale < 1 or seeds < SMOKE_SEEDS
+
+
+def smoke_text(seeds: int, budget_scale: float) -> str:
+    return (f"**Smoke test** (--budget-scale {budget_scale:g}, {seeds} seeds; the study is "
+            f"--budget-scale 1 with at least {SMOKE_SEEDS} seeds): it checks that the command "
+            "runs, and its numbers answer nothing.")
 
 
 def uncorrected_text(rows: dict, tasks) -> str:
@@ -400,7 +483,11 @@ def estimators_text(rows: dict, tasks) -> str:
     for task in tasks:
         mvd, sf = (np.asarray(rows[task, k, "full"]["final_units"]) for k in ("mvd", "sf"))
         test = welch(mvd, sf)
-        if not math.isfinite(test["p"]):
+        short = min(rows[task, k, "full"]["epochs"] for k in ("mvd", "sf"))
+        if short < MIN_EPOCHS:
+            parts.append(f"{_names([task])}: inconclusive (too short: {short} epochs < "
+                         f"{MIN_EPOCHS})")
+        elif not math.isfinite(test["p"]):
             parts.append(f"{_names([task])}: too few seeds to tell")
         elif test["p"] >= ALPHA:
             parts.append(f"{_names([task])}: no detectable difference (p = {test['p']:.2g})")
@@ -412,8 +499,10 @@ def estimators_text(rows: dict, tasks) -> str:
             + "; ".join(parts) + ".")
 
 
-def omission_md(rows, tasks, pilot, chosen, seeds, budgets, total_wall, command) -> str:
-    out = ["# Which variance reduction can MVD do without?", "",
+def omission_md(rows, tasks, pilot, chosen, seeds, budgets, total_wall, command,
+                budget_scale: float = 1.0) -> str:
+    smoke = [smoke_text(seeds, budget_scale), ""] if is_smoke(seeds, budget_scale) else []
+    out = ["# Which variance reduction can MVD do without?", "", *smoke,
            "The paper's Section 7 asks for \"an extensive study into what variance reduction "
            "techniques can be omitted while using MVD\". This is that study for a batched "
            "advantage actor-critic (`algorithm=\"a2c\"`, `Config.a2c`): each technique removed "
@@ -421,7 +510,8 @@ def omission_md(rows, tasks, pilot, chosen, seeds, budgets, total_wall, command)
            f"{seeds} seeds per cell. Generated by `{' '.join(command)}` in "
            f"{total_wall / 60:.1f} min; every figure below is computed from summary.json's "
            "numbers.", "",
-           "## Answer", "", answer_text(rows, tasks), "", uncorrected_text(rows, tasks), "",
+           "## Answer", "", *smoke, answer_text(rows, tasks), "", rule_text(), "",
+           uncorrected_text(rows, tasks), "",
            estimators_text(rows, tasks), "",
            "Tests: Welch's t-test of each ablation's final return (mean training return over "
            f"the last {int(LAST_FRACTION * 100)}% of epochs, per seed) against the full "
@@ -459,8 +549,8 @@ def omission_md(rows, tasks, pilot, chosen, seeds, budgets, total_wall, command)
                 if row is None:
                     cells += ["n/a", NOT_APPLICABLE.get((ab, k), "n/a")]
                     continue
-                vs = "(baseline)" if ab == "full" else verdict(row["diff"], row["p_holm"],
-                                                               row["p"])
+                vs = "(baseline)" if ab == "full" else verdict(
+                    row["diff"], row["p_holm"], row["p"], row.get("inconclusive", ""))
                 div = f" ({row['diverged']} diverged)" if row["diverged"] else ""
                 cells += [_fmt(row["final_mean"], row["final_ci95"]) + div, vs]
             out.append(f"| {ab} | " + " | ".join(cells) + " |")
@@ -583,12 +673,15 @@ def main(argv=None) -> int:
                     budgets=budgets, seeds=args.seeds, root_seed=args.seed,
                     total_wall_seconds=total, command=command))
                 (tmp / "OMISSION.md").write_text(omission_md(
-                    rows, tasks, pilot, chosen, args.seeds, budgets, total, command))
+                    rows, tasks, pilot, chosen, args.seeds, budgets, total, command,
+                    budget_scale=args.budget_scale))
     except KeyboardInterrupt as err:
         return interrupted_exit(prog, err)
 
     md = (out / "OMISSION.md").read_text()
     print(md.split("## Set-up")[0].rstrip())
+    if is_smoke(args.seeds, args.budget_scale):
+        print("\n" + smoke_text(args.seeds, args.budget_scale).replace("**", ""))
     print(f"\nresults: {out}")
     return 0
 

@@ -1,0 +1,94 @@
+"""jaxmvd.omission's rule for comparisons that support no conclusion (issue 27, item 4): a cell
+too short or too noisy is "inconclusive" in the generated answer, never "can do without", and a
+quick run says it is a smoke test."""
+import math
+
+import numpy as np
+import pytest
+
+from jaxmvd import omission
+
+ABS = list(omission.ABLATIONS)[1:] + ["all off"]
+
+
+def _rows(task, k, *, epochs, full_mean=-175.0, mde=1.0, p_holm=0.9, diff=-1.0):
+    """Synthetic rows of one task and estimator: every ablation the same, its inconclusive
+    reason from omission's rule."""
+    full = dict(epochs=epochs, final_mean=full_mean, final_ci95=10.0, diverged=0,
+                final_units=[full_mean - 1.0, full_mean + 1.0, full_mean])
+    rows = {(task, k, "full"): full}
+    for ab in ABS:
+        if ab != "all off" and omission.ABLATIONS[ab][k] is None:
+            continue
+        row = dict(full, diff=diff, p=p_holm / 2, p_holm=p_holm, mde=mde)
+        row["inconclusive"] = omission.inconclusive(row, full)
+        rows[task, k, ab] = row
+    return rows
+
+
+def _line(text, k):
+    return next(line for line in text.splitlines() if f"**{k.upper()}**" in line)
+
+
+def test_minimal_detectable_effect_has_the_stated_power():
+    """At an effect of mde, Welch's test at 5% rejects in about 80% of simulated studies."""
+    from scipy import stats
+    rng = np.random.default_rng(0)
+    a0, b0 = rng.standard_normal(10), rng.standard_normal(10)
+    d = omission.mde(a0, b0)
+    sd = math.sqrt((a0.var(ddof=1) + b0.var(ddof=1)) / 2)
+    a = rng.standard_normal((20000, 10)) * sd + d
+    b = rng.standard_normal((20000, 10)) * sd
+    power = np.mean(stats.ttest_ind(a, b, axis=1, equal_var=False).pvalue < 0.05)
+    assert abs(power - omission.POWER) < 0.03, power
+    assert math.isnan(omission.mde([1.0], [1.0, 2.0]))
+
+
+def test_too_short_cell_is_inconclusive_not_can_do_without():
+    """The quick run's MVD: 3 epochs, every ablation reading the same as full."""
+    rows = {**_rows("lqr", "mvd", epochs=3), **_rows("lqr", "sf", epochs=50)}
+    text = omission.answer_text(rows, ("lqr",))
+    mvd = _line(text, "mvd")
+    assert mvd.startswith("- **MVD** can do without none of them"), mvd
+    assert "Inconclusive: without *GAE(0.95)* on LQR 4x2 (too short: 3 epochs < 10)" in mvd
+    assert "*the coupling*" not in mvd.split("Inconclusive")[0]
+    sf = _line(text, "sf")    # 50 epochs and a small detectable effect: a conclusion
+    assert "*GAE(0.95)*" in sf.split("(no task")[0] and "Inconclusive" not in sf
+    assert omission.verdict(-1.0, 0.9, 0.45, rows["lqr", "mvd", "no GAE"]["inconclusive"]) \
+        .startswith("inconclusive (too short")
+
+
+def test_too_noisy_cell_is_inconclusive():
+    """Enough epochs, but a detectable effect of 154 on a return of -175 (25%: 43.75)."""
+    rows = {**_rows("lqr", "mvd", epochs=50, mde=154.0), **_rows("lqr", "sf", epochs=50)}
+    mvd = _line(omission.answer_text(rows, ("lqr",)), "mvd")
+    assert mvd.startswith("- **MVD** can do without none of them"), mvd
+    assert "too noisy: detectable effect 154 > 25% of |full| = 43.8" in mvd
+
+
+def test_a_significant_difference_is_a_conclusion_even_when_noisy():
+    rows = {**_rows("lqr", "mvd", epochs=50, mde=154.0, p_holm=0.001, diff=-300.0),
+            **_rows("lqr", "sf", epochs=50)}
+    mvd = _line(omission.answer_text(rows, ("lqr",)), "mvd")
+    assert "it needs *GAE(0.95)* (worse without it on LQR 4x2)" in mvd
+    assert "Inconclusive" not in mvd
+
+
+@pytest.mark.parametrize("seeds, scale, smoke", [(3, 0.1, True), (10, 0.5, True),
+                                                 (3, 1.0, True), (10, 1.0, False)])
+def test_quick_runs_say_they_are_smoke_tests(seeds, scale, smoke):
+    rows = {**_rows("pendulum", "mvd", epochs=50), **_rows("pendulum", "sf", epochs=50)}
+    pilot = {("pendulum", k): {1e-3: -200.0} for k in omission.ESTIMATORS}
+    chosen = {("pendulum", k): 1e-3 for k in omission.ESTIMATORS}
+    md = omission.omission_md(rows, ("pendulum",), pilot, chosen, seeds,
+                              {"pendulum": 1000}, 60.0, ["python", "-m", "jaxmvd.omission"],
+                              budget_scale=scale)
+    answer = md.split("## Answer")[1].split("## Set-up")[0]
+    assert ("Smoke test" in answer) == smoke
+    assert omission.rule_text() in answer and "fewer than 10 epochs" in answer
+
+
+def test_full_against_full_is_inconclusive_when_too_short():
+    rows = {**_rows("lqr", "mvd", epochs=3), **_rows("lqr", "sf", epochs=50)}
+    assert "LQR 4x2: inconclusive (too short: 3 epochs < 10)" in \
+        omission.estimators_text(rows, ("lqr",))
