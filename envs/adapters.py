@@ -1,7 +1,8 @@
 """gymnax's and brax's own environments behind the same brax `Env` interface as envs/'s.
 
 `envs.make("gymnax:Reacher-misc")` and `envs.make("brax:inverted_pendulum")` (any id those
-libraries register) return an adapter with `observation_low` / `observation_high` (the library's
+libraries register with continuous actions and vector observations: `gymnax_ids()`,
+`brax_ids()`) return an adapter with `observation_low` / `observation_high` (the library's
 declared bounds where every one is finite, else None), `max_episode_steps`, `action_size` and
 `action_low` / `action_high`. Steps never auto-reset, so that stepping one State twice is
 branching:
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import io
 from typing import Optional
 
@@ -120,6 +122,46 @@ def _import_gymnax(name):
     return gymnax
 
 
+def _supported_spaces(env, env_params) -> bool:
+    """Whether a gymnax env has continuous (Box) actions and vector (1-D Box) observations."""
+    from gymnax.environments import spaces
+    obs = env.observation_space(env_params)
+    return (isinstance(env.action_space(env_params), spaces.Box)
+            and isinstance(obs, spaces.Box) and len(tuple(obs.shape)) == 1)
+
+
+@functools.lru_cache(maxsize=None)
+def _gymnax_ids(registered: tuple) -> tuple:
+    import inspect
+
+    import gymnax
+    from gymnax.environments import spaces
+    factories = getattr(getattr(gymnax, "registration", None), "_registry", {})
+    out = []
+    for ident in registered:
+        # an env class whose action_space is annotated Discrete is left out unbuilt (building
+        # some costs seconds, MNISTBandit downloads its data)
+        method = getattr(factories.get(ident), "action_space", None)
+        ret = inspect.signature(method).return_annotation if callable(method) else None
+        if isinstance(ret, type) and issubclass(ret, spaces.Discrete):
+            continue
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):
+                env, env_params = gymnax.make(ident)
+            if _supported_spaces(env, env_params):
+                out.append(ident)
+        except Exception:   # an env that cannot even be built here is not one we can run
+            continue
+    return tuple(out)
+
+
+def gymnax_ids() -> list:
+    """The gymnax ids this adapter runs: continuous (Box) actions and vector observations
+    (gymnax.registered_envs filtered by each env's action and observation space; cached)."""
+    gymnax = _import_gymnax("gymnax:")
+    return list(_gymnax_ids(tuple(gymnax.registered_envs)))
+
+
 class GymnaxEnv(_Adapter):
     """gymnax's environment `ident` as a brax Env; `params` override gymnax's EnvParams
     fields (e.g. max_steps_in_episode)."""
@@ -130,8 +172,8 @@ class GymnaxEnv(_Adapter):
         from gymnax.environments import spaces
 
         if ident not in gymnax.registered_envs:
-            raise ValueError(f"unknown gymnax env {ident!r}; gymnax.registered_envs has: "
-                             f"{', '.join(gymnax.registered_envs)}")
+            raise ValueError(f"unknown gymnax env {ident!r}; the gymnax envs with continuous "
+                             f"actions and vector observations: {', '.join(gymnax_ids())}")
         env, env_params = gymnax.make(ident)
         fields = [f.name for f in dataclasses.fields(env_params)]
         for key in params:

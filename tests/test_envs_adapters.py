@@ -98,7 +98,8 @@ def test_gymnax_bounds_sizes_and_limits():
 
 
 @pytest.mark.parametrize("name, params, message", [
-    ("gymnax:Nope-v0", {}, "unknown gymnax env 'Nope-v0'; gymnax.registered_envs has: "),
+    ("gymnax:Nope-v0", {}, "unknown gymnax env 'Nope-v0'; the gymnax envs with continuous "
+                            "actions and vector observations: "),
     ("gymnax:CartPole-v1", {}, "gymnax:CartPole-v1 has a Discrete action space"),
     ("gymnax:Reacher-misc", dict(gravity=1.0), "unknown parameter 'gravity' for "
                                                "gymnax:Reacher-misc"),
