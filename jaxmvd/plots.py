@@ -218,7 +218,7 @@ def draw_clipped_errorbar(ax, x, y, half, lo=None, hi=None, *, color, marker="o"
     for cx, cy in caps if capsize else ():   # one artist per cap: no line joins two points
         ax.plot([cx], [cy], marker="_", linestyle="none", markersize=2 * capsize,
                 markeredgewidth=linewidth, color=color, zorder=3)
-    if marker is not None and inside.any():
+    if marker is not None:   # (an empty line where none is inside: the legend still has it)
         ax.plot(x[inside], y[inside], marker=marker, markersize=markersize, linestyle="none",
                 color=color, label=label, zorder=4)
     return inside

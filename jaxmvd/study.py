@@ -177,11 +177,20 @@ def plot_reward_vs_cpu(switch_cells: dict, path):
     plt = plots.plt
     fig, axes = plt.subplots(1, len(switch_cells), figsize=(2 * plots.FIGSIZE[0], plots.FIGSIZE[1]))
     for ax, (env, cells) in zip(np.atleast_1d(axes), switch_cells.items()):
-        for i, r in enumerate(cells):
-            s = r.summary()
-            ax.errorbar(cpu_per_run(r), s["reward_mean"], yerr=s["reward_ci95"], fmt="o",
-                        capsize=4, color=plots._color(r.config.cell_name, i),
-                        label=plots.result_label(r))
+        points = [(cpu_per_run(r), {k: math.nan if v is None else v
+                                    for k, v in r.summary().items()
+                                    if k in ("reward_mean", "reward_ci95")}) for r in cells]
+        limits = plots._robust_limits([s["reward_mean"] for _, s in points],
+                                      [s["reward_ci95"] for _, s in points])
+        if limits is not None:
+            ax.set_ylim(limits)
+        for i, (r, (cpu, s)) in enumerate(zip(cells, points)):
+            # a bar wider than the axis is cut at it, marked with its value (plots' helper)
+            plots.draw_clipped_errorbar(ax, [cpu], [s["reward_mean"]], [s["reward_ci95"]],
+                                        *ax.get_ylim(), color=plots._color(r.config.cell_name, i),
+                                        capsize=4, markersize=6, label=plots.result_label(r))
+        ax.autoscale(axis="x")
+        ax.margins(x=0.1)
         # points only: the cells are different configurations, not samples of one curve
         ax.set_title(f"{plots.env_label(cells[0].config.env)}: final reward against CPU time",
                      fontsize="medium")

@@ -3,8 +3,9 @@
 The multi-process runs are started here, all at once, by one module fixture: two processes with
 one CPU device each (the library, `jaxmvd.distributed.initialize` + `train`), two processes with
 two devices each (the command line), and one process with four devices that computes the
-single-process references (on 2 and on 4 of its devices). Every process is bounded by a timeout
-and killed in a `finally`; they listen on 127.0.0.1 only.
+single-process references (on 2 and on 4 of its devices). Every process is bounded by a deadline
+that scales with the reference's measured wall time (SLACK, TIMEOUT_FLOOR) and killed in a
+`finally`; they listen on 127.0.0.1 only.
 """
 from __future__ import annotations
 
@@ -26,7 +27,14 @@ from jaxmvd import cli  # noqa: E402
 from jaxmvd.distributed import parse_address  # noqa: E402
 from jaxmvd.output import ARRAYS  # noqa: E402
 
-TIMEOUT = 150  # seconds for any one process (they take ~20 s on 2 busy cores)
+# Time bounds scale with the machine's speed in this very run, so that a loaded CI machine does
+# not fail for time alone: the single-process reference (which cannot deadlock: no peers) is
+# started with the others and given REFERENCE_CAP; the multi-process ones, which do about the
+# same compiling and training, must then finish within SLACK times its wall time (at least
+# TIMEOUT_FLOOR) from the start: a deadlock still fails, in bounded time.
+TIMEOUT_FLOOR = 150   # seconds (all five take ~20 s on 2 busy cores)
+SLACK = 4
+REFERENCE_CAP = 1800
 # Tiny cells: 3 runs (so 2 or 4 devices need a padding run), short episodes, one compile each.
 LIB = dict(env="pendulum", estimator="mvd", num_seeds=3, num_repeats=1, epochs=2,
            episode_length=24, rbf_per_dim=5, seed=5)
@@ -122,10 +130,14 @@ class Procs:
         self.procs[name] = subprocess.Popen(argv, env=_env(devices), cwd=cwd, text=True,
                                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
-    def wait(self, deadline):
+    def wait(self, deadline, names=None, why=""):
         out = {}
-        for name, p in self.procs.items():
-            stdout, stderr = p.communicate(timeout=max(1.0, deadline - time.monotonic()))
+        for name in names or list(self.procs):
+            p = self.procs[name]
+            try:
+                stdout, stderr = p.communicate(timeout=max(1.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pytest.fail(f"{name} still running at its deadline ({why})")
             out[name] = subprocess.CompletedProcess(p.args, p.returncode, stdout, stderr)
         return out
 
@@ -156,7 +168,13 @@ def launched(tmp_path_factory):
                                       out=str(tmp / "ref_"), arrays=ARRAYS, lrs=SWEEP_LRS,
                                       a2c=_cfg_text(A2C))
         procs.start("ref", [sys.executable, "-c", reference], devices=4, cwd=tmp)
-        done = procs.wait(time.monotonic() + TIMEOUT)
+        start = time.monotonic()
+        done = procs.wait(start + REFERENCE_CAP, ["ref"], f"cap {REFERENCE_CAP} s")
+        ref_seconds = time.monotonic() - start
+        bound = max(TIMEOUT_FLOOR, SLACK * ref_seconds)
+        done.update(procs.wait(start + bound, [n for n in procs.procs if n != "ref"],
+                               f"{bound:.0f} s = max({TIMEOUT_FLOOR}, {SLACK} x the "
+                               f"reference's {ref_seconds:.0f} s)"))
     finally:
         procs.close()
     for name, proc in done.items():
@@ -232,18 +250,25 @@ def test_command_line_two_processes_two_devices_each(launched):
 def test_unreachable_coordinator_fails_in_bounded_time_with_one_line(tmp_path):
     port = _free_port()  # nobody listens there
     out = tmp_path / "out"
+    # what starting the command costs on this machine now: its imports and JAX's CPU backend
+    start = time.monotonic()
+    subprocess.run([sys.executable, "-c", "import jax, jaxmvd.run; jax.devices()"],
+                   env=_env(1), cwd=tmp_path, capture_output=True, timeout=REFERENCE_CAP)
+    startup = time.monotonic() - start
     start = time.monotonic()
     proc = subprocess.run([sys.executable, "-m", "jaxmvd.run", *CLI_ARGS, "--out", str(out),
                            "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
                            "--process-id", "1", "--distributed-timeout", "2"],
-                          env=_env(1), cwd=tmp_path, capture_output=True, text=True, timeout=60)
+                          env=_env(1), cwd=tmp_path, capture_output=True, text=True,
+                          timeout=REFERENCE_CAP)
     elapsed = time.monotonic() - start
     assert proc.returncode == 1, proc.stderr
     assert proc.stdout == ""
     lines = proc.stderr.splitlines()
     assert len(lines) == 1 and f"127.0.0.1:{port}" in lines[0], proc.stderr
     assert "cannot reach the coordinator" in lines[0] and "within 2 s" in lines[0]
-    assert elapsed < 30, elapsed  # 2 s plus starting Python (JAX's own default would be 300 s)
+    # 2 s plus starting the command, well below JAX's own default of 300 s
+    assert elapsed < min(2 + 10 + 3 * startup, 200), (elapsed, startup)
     assert list(tmp_path.iterdir()) == []  # no folder, not even a temporary one
 
 

@@ -186,3 +186,22 @@ def test_gradient_truth_has_integer_ticks_subtitle_and_says_why_a_line_starts_la
     renderer = fig.canvas.get_renderer()
     assert left.get_legend().get_window_extent(renderer).y1 <= \
         left.get_window_extent(renderer).y0       # the legend covers no data
+
+
+def test_reward_against_cpu_cuts_a_bar_wider_than_the_axis(figure):
+    """The study's reward-vs-CPU points: one cell's two seeds thousands apart; its bar stops at
+    the axis under a triangle with its half-width, the others keep their caps."""
+    from jaxmvd import study
+    sf, mvd = _fake(estimator="sf", seeds=2, repeats=1), _fake(seed=1, seeds=2, repeats=1)
+    switch = dataclasses.replace(sf, config=sf.config.replace(switch_estimator="mvd",
+                                                              switch_epoch=30))
+    wild = dataclasses.replace(mvd, returns=mvd.returns.copy())
+    wild.returns[0] += 5000.0
+    study.plot_reward_vs_cpu({"pendulum": [sf, switch, wild, mvd]}, "unused.png")
+    ax = figure["fig"].axes[0]
+    lo, hi = ax.get_ylim()
+    ys = _drawn_y(ax)
+    assert ys.min() >= lo - 1e-9 and ys.max() <= hi + 1e-9
+    assert any(t.startswith("±") for t in _texts(ax)) and _triangles(ax)
+    assert len(ax.get_legend().get_texts()) == 4
+    assert all(len(ln.get_xdata()) <= 1 for ln in ax.get_lines())   # no configurations joined
