@@ -24,8 +24,11 @@ baseline (`--pilot-lrs`, PILOT_SEEDS seeds from root key seed + PILOT_KEY; best 
 then kept for its ablations. The final return of a run is the mean training return over the
 last LAST_FRACTION of its epochs; each ablation is compared with its full baseline by Welch's
 t-test over the seeds, and the p-values are Holm-adjusted over the whole study (the answers use
-the adjusted ones). On the LQR, each cell's cosine between the epoch's first update direction
-and the exact gradient (`Result.grad_cosine`) is reported too.
+the adjusted ones). A comparison from a cell under MIN_EPOCHS epochs, or with no difference
+found and a minimal detectable effect (`mde`) above EFFECT_OF_INTEREST of the baseline's |return|,
+is "inconclusive" (`inconclusive`), never "can do without"; a run with --budget-scale < 1 or
+fewer than SMOKE_SEEDS seeds says it is a smoke test. On the LQR, each cell's cosine between the
+epoch's first update direction and the exact gradient (`Result.grad_cosine`) is reported too.
 
 The folder (written whole or not at all; `--replace` swaps an existing one) holds OMISSION.md
 (its answers are generated from the numbers), summary.json (every cell's `Result.summary()`,
