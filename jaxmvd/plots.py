@@ -210,7 +210,7 @@ def draw_clipped_errorbar(ax, x, y, half, lo=None, hi=None, *, color, marker="o"
         for end, beyond, above in ((a, a < lo, False), (b, b > hi, True)):
             if not beyond:
                 caps.append((xi, end))
-            elif ins:
+            elif ins or above != (yi > hi):   # (not at the edge where the point's mark is)
                 _mark_off_axis(ax, xi, hi if above else lo, above, color, f"±{hi_:.3g}")
     if segments:
         ax.add_collection(LineCollection(segments, colors=[color], linewidths=linewidth,

@@ -80,18 +80,20 @@ def _triangles(ax):
 def test_clipped_errorbar_stays_inside_and_marks_what_it_cut():
     fig, ax = plots.plt.subplots()
     # a bar far wider than the axis, a bar cut above only, a point below the axis, a normal bar
-    inside = plots.draw_clipped_errorbar(ax, [0, 1, 2, 3], [0.0, 0.5, -40.0, 0.2],
-                                         [2980.0, 1.0, 0.1, 0.1], -1.0, 1.0, color="C0")
-    assert inside.tolist() == [True, True, False, True]
+    # and a point below the axis whose bar reaches past the top
+    inside = plots.draw_clipped_errorbar(ax, [0, 1, 2, 3, 4], [0.0, 0.5, -40.0, 0.2, -5.0],
+                                         [2980.0, 1.0, 0.1, 0.1, 10.0], -1.0, 1.0, color="C0")
+    assert inside.tolist() == [True, True, False, True, False]
     assert ax.get_ylim() == (-1.0, 1.0)
     ys = _drawn_y(ax)
     assert ys.size and ys.min() >= -1.0 and ys.max() <= 1.0, ys
     texts = _texts(ax)
     assert texts.count("±2.98e+03") == 2 and "±1" in texts and "-40" in texts, texts
+    assert "-5" in texts and "±10" in texts, texts
     ups = [ln for ln in _triangles(ax) if ln.get_marker() == "^"]
     downs = [ln for ln in _triangles(ax) if ln.get_marker() == "v"]
-    assert sorted(float(ln.get_xdata()[0]) for ln in ups) == [0, 1]
-    assert sorted(float(ln.get_xdata()[0]) for ln in downs) == [0, 2]
+    assert sorted(float(ln.get_xdata()[0]) for ln in ups) == [0, 1, 4]
+    assert sorted(float(ln.get_xdata()[0]) for ln in downs) == [0, 2, 4]
     assert all(ln.get_ydata()[0] == 1.0 for ln in ups)
     assert all(ln.get_ydata()[0] == -1.0 for ln in downs)
     plots.plt.close(fig)

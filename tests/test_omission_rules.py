@@ -49,9 +49,9 @@ def test_too_short_cell_is_inconclusive_not_can_do_without():
     rows = {**_rows("lqr", "mvd", epochs=3), **_rows("lqr", "sf", epochs=50)}
     text = omission.answer_text(rows, ("lqr",))
     mvd = _line(text, "mvd")
-    assert mvd.startswith("- **MVD** can do without none of them"), mvd
+    assert mvd.startswith("- **MVD**: no conclusion, every comparison is inconclusive."), mvd
+    assert "can do without" not in mvd
     assert "Inconclusive: without *GAE(0.95)* on LQR 4x2 (too short: 3 epochs < 10)" in mvd
-    assert "*the coupling*" not in mvd.split("Inconclusive")[0]
     sf = _line(text, "sf")    # 50 epochs and a small detectable effect: a conclusion
     assert "*GAE(0.95)*" in sf.split("(no task")[0] and "Inconclusive" not in sf
     assert omission.verdict(-1.0, 0.9, 0.45, rows["lqr", "mvd", "no GAE"]["inconclusive"]) \
@@ -62,8 +62,19 @@ def test_too_noisy_cell_is_inconclusive():
     """Enough epochs, but a detectable effect of 154 on a return of -175 (25%: 43.75)."""
     rows = {**_rows("lqr", "mvd", epochs=50, mde=154.0), **_rows("lqr", "sf", epochs=50)}
     mvd = _line(omission.answer_text(rows, ("lqr",)), "mvd")
-    assert mvd.startswith("- **MVD** can do without none of them"), mvd
+    assert "can do without" not in mvd, mvd
     assert "too noisy: detectable effect 154 > 25% of |full| = 43.8" in mvd
+
+
+def test_conclusive_and_inconclusive_tasks_are_told_apart():
+    """GAE: conclusive on the LQR (no difference, small detectable effect), too short on
+    Pendulum: "can do without" it, said to be from the LQR only."""
+    rows = {**_rows("lqr", "mvd", epochs=50), **_rows("lqr", "sf", epochs=50),
+            **_rows("pendulum", "mvd", epochs=3), **_rows("pendulum", "sf", epochs=50)}
+    mvd = _line(omission.answer_text(rows, ("lqr", "pendulum")), "mvd")
+    assert "can do without *GAE(0.95)*" in mvd and "of the tasks whose comparison is " \
+        "conclusive" in mvd
+    assert "without *GAE(0.95)* on Pendulum-v1 (too short: 3 epochs < 10)" in mvd
 
 
 def test_a_significant_difference_is_a_conclusion_even_when_noisy():
@@ -84,7 +95,7 @@ def test_quick_runs_say_they_are_smoke_tests(seeds, scale, smoke):
                               {"pendulum": 1000}, 60.0, ["python", "-m", "jaxmvd.omission"],
                               budget_scale=scale)
     answer = md.split("## Answer")[1].split("## Set-up")[0]
-    assert ("Smoke test" in answer) == smoke
+    assert ("Smoke test" in answer) == smoke and md.count("Smoke test") == smoke
     assert omission.rule_text() in answer and "fewer than 10 epochs" in answer
 
 
