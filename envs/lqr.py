@@ -30,7 +30,22 @@ overridden by keyword):
       B = 0.5 [[0, 0], [1, 0], [0, 0], [0, 1]], Q = I_4, R = 0.1 I_2, S0 = 0.25 I_4, T = 30.
   A is open-loop unstable (spectral radius 1.059); (A, B) is controllable, and the stationary
   LQR gain (about [[-1.43, -1.71, -0.02, 0], [-0.02, 0, -1.43, -1.71]]) puts the closed loop's
-  spectral radius at 0.91. At gamma 0.99: J(K=0) = -105, the finite-horizon optimum -6.3.
+  spectral radius at 0.91. At gamma 0.99: J(K=0, sigma=0) = -105 (-243 at sigma = 0.5), the
+  finite-horizon optimum -6.3.
+
+Values of a policy, with T - t steps left (t = 0..T; V_T = 0), from the backward recursion
+with F = A + B K, Sigma = diag(sigma^2), P_T = 0, p_T = 0, c_T = 0:
+
+    V_t(x) = x' P_t x + p_t' x + c_t,
+    P_t = -(Q + K'RK) + gamma F'P F,   p_t = -2 K'R b + gamma F'(2 P B b + p),
+    c_t = -(b'Rb + tr(R Sigma)) + gamma (b'B'P B b + p'B b + tr(P (B Sigma B' + W)) + c),
+    Q_t(x, a) = -(x'Qx + a'Ra) + gamma (y'P y + p'y + tr(P W) + c),   y = A x + B a,
+
+(P, p, c those of t + 1): `value_coefficients`, `exact_value`, `exact_q`. E_{x_0} V_0(x_0) =
+tr(P_0 S0) + c_0 is `exact_return`. `optimal_return(gamma)` / `optimal_gains(gamma)`: the best
+of all policies, the finite-horizon Riccati recursion's time-varying gains K_t at sigma = 0
+(b = 0); `best_constant_gain(gamma)`: the best of the linear policy's class (one K for all t,
+b = 0, sigma = 0), found by L-BFGS on `exact_return` with its exact gradient.
 """
 from __future__ import annotations
 
@@ -183,9 +198,10 @@ class LQR(Env):
                              done=jnp.zeros((), jnp.float32))
 
     # --- the closed form -------------------------------------------------------------------
-    def _check_policy(self, K, b, sigma, gamma):
+    def _check_policy(self, K, b, sigma, gamma, per_step: bool = False):
         m, n = self.action_size, self.observation_size
-        for name, value, shapes in (("K", K, [(m, n)]), ("b", b, [(m,)]),
+        gains = [(m, n)] + ([(self.max_episode_steps, m, n)] if per_step else [])
+        for name, value, shapes in (("K", K, gains), ("b", b, [(m,)]),
                                     ("sigma", sigma, [(m,), ()])):
             if isinstance(value, jax.core.Tracer):
                 shape = value.shape
@@ -222,6 +238,96 @@ class LQR(Env):
         dtype = jnp.result_type(K, b, sigma, jnp.float32)
         K, b, sigma = (jnp.asarray(x, dtype) for x in (K, b, sigma))
         return jax.grad(self.exact_return, argnums=(0, 1, 2))(K, b, sigma, gamma)
+
+    # --- values of a policy, and the optimum ------------------------------------------------
+    def _dtype(self, *xs):
+        return jnp.result_type(*_arrays(*xs), jnp.float32)
+
+    def _mats(self, dtype):
+        """A, B, Q, R, W (zeros without process noise) as JAX arrays of `dtype`."""
+        A, B, Q, R = (jnp.asarray(x, dtype) for x in (self.A, self.B, self.Q, self.R))
+        W = jnp.zeros_like(A) if self.W is None else jnp.asarray(self.W, dtype)
+        return A, B, Q, R, W
+
+    def value_coefficients(self, K, b, sigma, gamma):
+        """(P, p, c), shapes (T+1, n, n), (T+1, n), (T+1,): V_t(x) = x'P_t x + p_t'x + c_t for
+        a ~ N(K x + b, diag(sigma^2)), index t = steps taken (T - t left; P_T, p_T, c_T = 0).
+        K: (m, n), or (T, m, n) for a gain per step. Jittable, differentiable."""
+        self._check_policy(K, b, sigma, gamma, per_step=True)
+        K, b, sigma = _arrays(K, b, sigma)
+        dtype = self._dtype(K, b, sigma)
+        K, b, sigma, gamma = (jnp.asarray(x, dtype) for x in (K, b, sigma, gamma))
+        K = jnp.broadcast_to(K, (self.max_episode_steps,) + K.shape[-2:])
+        return _value_coefficients(K, b, sigma, gamma, *self._mats(dtype))
+
+    def _check_x(self, name, x, size):
+        shape = jnp.shape(x)
+        if not shape or shape[-1] != size:
+            raise ValueError(f"{name} has shape {shape}; for {self.name} it must be (..., {size})")
+
+    def _check_t(self, t, batch, last):
+        if isinstance(t, jax.core.Tracer):
+            if not jnp.issubdtype(t.dtype, jnp.integer):
+                raise ValueError(f"t must be an integer array, got dtype {t.dtype}")
+            return t
+        arr = np.asarray(t)
+        if not np.issubdtype(arr.dtype, np.integer) or arr.size == 0 or \
+                arr.min() < 0 or arr.max() > last:
+            raise ValueError(f"t={t!r} must be integers in [0, {last}] (steps taken, of T = "
+                             f"{self.max_episode_steps})")
+        try:
+            np.broadcast_shapes(arr.shape, batch)
+        except ValueError:
+            raise ValueError(f"t has shape {arr.shape}; it must broadcast with the states' "
+                             f"batch shape {batch}") from None
+        return jnp.asarray(arr)
+
+    def exact_value(self, K, b, sigma, gamma, t, x):
+        """V_t(x), the expected discounted return of the T - t steps left from state x under
+        a ~ N(K x + b, diag(sigma^2)) (module docstring). x: (..., n); t: integers in [0, T]
+        broadcasting with x's batch shape (V_T = 0). Shape (...); jittable and vmappable."""
+        self._check_x("x", x, self.observation_size)
+        t = self._check_t(t, jnp.shape(x)[:-1], self.max_episode_steps)
+        P, p, c = self.value_coefficients(K, b, sigma, gamma)
+        x = jnp.asarray(x, self._dtype(K, b, sigma, x))
+        return _quadratic(x, P[t], p[t], c[t])
+
+    def exact_q(self, K, b, sigma, gamma, t, x, a):
+        """Q_t(x, a) = r(x, a) + gamma E_w V_{t+1}(A x + B a + w): action a at state x with
+        T - t steps left, the policy after it. x: (..., n), a: (..., m), t: integers in
+        [0, T - 1] (at T - 1, r itself). Shape (...); jittable and vmappable."""
+        self._check_x("x", x, self.observation_size)
+        self._check_x("a", a, self.action_size)
+        batch = jnp.broadcast_shapes(jnp.shape(x)[:-1], jnp.shape(a)[:-1])
+        t = self._check_t(t, batch, self.max_episode_steps - 1)
+        P, p, c = self.value_coefficients(K, b, sigma, gamma)
+        dtype = self._dtype(K, b, sigma, x, a)
+        A, B, Q, R, W = self._mats(dtype)
+        x, a = jnp.asarray(x, dtype), jnp.asarray(a, dtype)
+        reward = -(_form(x, Q) + _form(a, R))
+        y = x @ A.T + a @ B.T
+        gamma = jnp.asarray(gamma, dtype)
+        noise = jnp.einsum("...ij,ji->...", P[t + 1], W)
+        return reward + gamma * (_quadratic(y, P[t + 1], p[t + 1], c[t + 1]) + noise)
+
+    def optimal_gains(self, gamma) -> np.ndarray:
+        """(T, m, n) float64: the gains K_t of the finite-horizon discounted Riccati recursion,
+        a_t = K_t x_t (b = 0, sigma = 0): the best of all policies, time-varying."""
+        return _riccati(self, _gamma(gamma))[0].copy()
+
+    def optimal_return(self, gamma) -> float:
+        """J of `optimal_gains` (float64): the finite-horizon optimum over all policies (with
+        time-varying gains; the constant-gain optimum is `best_constant_gain`)."""
+        return _riccati(self, _gamma(gamma))[1]
+
+    def best_constant_gain(self, gamma):
+        """(K, J): the best constant gain of the linear policy's class (one K, b = 0, sigma = 0;
+        b = 0 and sigma = 0 are optimal for any K: J is a concave quadratic in b maximal at 0,
+        and decreasing in sigma^2), found by L-BFGS on `exact_return` (float64, exact gradient)
+        from the Riccati recursion's first and average gain and from K = 0, the best of the
+        three. K: (m, n) float64 NumPy, J: float."""
+        K, J = _best_constant(self, _gamma(gamma))
+        return K.copy(), J
 
     # --- identity: equal matrices and T are the same env (the trainer's compile cache) ----
     def _value_key(self):
@@ -268,3 +374,84 @@ def _exact_return(K, b, sigma, gamma, A, B, Q, R, S0, W, T):
     init = (jnp.zeros(A.shape[0], K.dtype), S0, zero + 1.0, zero)
     (_, _, _, total), _ = jax.lax.scan(body, init, None, length=T)
     return total
+
+
+def _gamma(gamma) -> float:
+    if isinstance(gamma, bool) or not np.isfinite(float(gamma)) or not 0.0 <= float(gamma) <= 1.0:
+        raise ValueError(f"gamma={gamma!r} must be in [0, 1]")
+    return float(gamma)
+
+
+def _form(x, M):
+    """x' M x over the last axis of x (M broadcasting over x's batch)."""
+    return jnp.sum(x[..., :, None] * M * x[..., None, :], axis=(-2, -1))
+
+
+def _quadratic(x, P, p, c):
+    return _form(x, P) + jnp.sum(p * x, axis=-1) + c
+
+
+@jax.jit
+def _value_coefficients(Ks, b, sigma, gamma, A, B, Q, R, W):
+    """The module docstring's backward recursion; Ks: (T, m, n), one gain per step."""
+    m, n = B.shape[1], A.shape[0]
+    var = jnp.broadcast_to(sigma**2, (m,))
+    action_noise = (B * var) @ B.T + W
+    u_cost = b @ R @ b + jnp.sum(jnp.diag(R) * var)
+    drive = B @ b
+
+    def body(carry, K):
+        P, p, c = carry
+        F = A + B @ K
+        P_new = -(Q + K.T @ R @ K) + gamma * F.T @ P @ F
+        P_new = 0.5 * (P_new + P_new.T)
+        p_new = -2.0 * K.T @ R @ b + gamma * F.T @ (2.0 * P @ drive + p)
+        c_new = -u_cost + gamma * (drive @ P @ drive + p @ drive
+                                   + jnp.sum(P * action_noise) + c)
+        return (P_new, p_new, c_new), (P_new, p_new, c_new)
+
+    zero = (jnp.zeros((n, n), A.dtype), jnp.zeros((n,), A.dtype), jnp.zeros((), A.dtype))
+    _, (P, p, c) = jax.lax.scan(body, zero, Ks, reverse=True)
+    return (jnp.concatenate([P, zero[0][None]]), jnp.concatenate([p, zero[1][None]]),
+            jnp.concatenate([c, zero[2][None]]))
+
+
+@functools.lru_cache(maxsize=64)
+def _riccati(env: "LQR", gamma: float):
+    """(gains (T, m, n), J) of the discounted finite-horizon LQR at sigma = 0, float64.
+    S_t is the cost-to-go (V_t = -x'S_t x - s_t)."""
+    A, B, Q, R, S0 = env.A, env.B, env.Q, env.R, env.S0
+    W = np.zeros_like(A) if env.W is None else env.W
+    S, s = np.zeros_like(A), 0.0
+    gains = []
+    for _ in range(env.max_episode_steps):
+        K = -gamma * np.linalg.solve(R + gamma * B.T @ S @ B, B.T @ S @ A)
+        F = A + B @ K
+        S, s = Q + K.T @ R @ K + gamma * F.T @ S @ F, gamma * (s + float(np.sum(S * W)))
+        S = 0.5 * (S + S.T)
+        gains.append(K)
+    return np.array(gains[::-1]), -(float(np.sum(S * S0)) + s)
+
+
+@functools.lru_cache(maxsize=64)
+def _best_constant(env: "LQR", gamma: float):
+    import scipy.optimize
+
+    m, n = env.action_size, env.observation_size
+    gains = _riccati(env, gamma)[0]
+    with jax.enable_x64(True):
+        zero_b = jnp.zeros(m, jnp.float64)
+        fun = jax.jit(jax.value_and_grad(
+            lambda k: -env.exact_return(k.reshape(m, n), zero_b, jnp.float64(0.0), gamma)))
+
+        def objective(k):
+            value, grad = fun(jnp.asarray(k, jnp.float64))
+            return float(value), np.asarray(grad, np.float64)
+
+        best = None
+        for start in (gains[0], gains.mean(axis=0), np.zeros((m, n))):
+            res = scipy.optimize.minimize(objective, start.ravel(), jac=True, method="L-BFGS-B",
+                                          options=dict(maxiter=2000, gtol=1e-10, ftol=1e-15))
+            if best is None or res.fun < best.fun:
+                best = res
+    return best.x.reshape(m, n), -float(best.fun)
