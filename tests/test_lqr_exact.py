@@ -246,3 +246,42 @@ def test_bad_arguments_are_one_line_errors(call, message):
     with pytest.raises(ValueError) as err:
         call(env, (np.zeros((2, 4)), np.zeros(2), 0.5, 0.99))
     assert message in str(err.value) and "\n" not in str(err.value), str(err.value)
+
+
+def test_quadratic_critic_holds_the_exact_value():
+    """"quadratic" (jaxmvd/parametrisations/quadratic.py): its weights set from V_t's (P, p, c)
+    and fitted by least squares to exact_value at random states both give V_t exactly."""
+    from jaxmvd import Config, parametrisations
+    env, K, b, sigma, gamma = case("lqr-4x2-noise")
+    n = env.observation_size
+    cfg = Config()
+    critic = parametrisations.make("quadratic", cfg, n, 1)
+    assert critic.num_params == parametrisations.num_params("quadratic", cfg, n, 1) == 15
+    w0 = critic.init(jax.random.key(0))
+    chex.assert_shape(w0, (15, 1))
+    xs = np.random.default_rng(6).normal(size=(200, n))
+    chex.assert_shape(critic.apply(w0, jnp.asarray(xs[0], jnp.float32)), (1,))
+    chex.assert_shape(jax.vmap(critic.apply, (None, 0))(w0, jnp.asarray(xs, jnp.float32)),
+                      (200, 1))
+    with jax.enable_x64(True):
+        P, p, c = (np.asarray(v) for v in env.value_coefficients(K, b, sigma, gamma))
+        for t in (0, 17):
+            v = np.asarray(env.exact_value(K, b, sigma, gamma, t, xs))
+            rows, cols = np.triu_indices(n)
+            w = np.concatenate([np.where(rows == cols, 1.0, 2.0) * P[t][rows, cols], p[t],
+                                [c[t]]])[:, None]
+            np.testing.assert_allclose(critic.apply(jnp.asarray(w), jnp.asarray(xs))[:, 0], v,
+                                       rtol=1e-10)
+            phi = jax.vmap(jax.jacfwd(critic.apply), (None, 0))(jnp.zeros((15, 1)),
+                                                               jnp.asarray(xs))[:, 0, :, 0]
+            fit, *_ = np.linalg.lstsq(np.asarray(phi), v, rcond=None)
+            np.testing.assert_allclose(fit, w[:, 0], rtol=1e-8, atol=1e-8)
+    # the policy may not be quadratic: a one-line error before anything is built
+    for what, ok in (("critic", True), ("policy", False)):
+        if ok:
+            parametrisations.check("quadratic", what, cfg, n, None, None)
+        else:
+            with pytest.raises(ValueError) as err:
+                parametrisations.check("quadratic", what, cfg, n, None, None)
+            assert "policy='quadratic' is a critic's" in str(err.value)
+            assert "\n" not in str(err.value)

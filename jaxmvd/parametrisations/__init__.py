@@ -6,7 +6,8 @@
 `make(name, cfg, obs_dim, out_dim, low, high)` builds one: "rbf" (the paper's: linear in the
 full RBF grid of `jaxmvd.features`, weights starting at zero), "linear" (weights on the raw
 observation plus a bias, zero at the start), "mlp" (`Config.hidden` layers, `Config.activation`,
-hand-written in `mlp.py`). The general actor-critic step (`jaxmvd.algorithms.ac_general`) differentiates
+hand-written in `mlp.py`), "quadratic" (the critic's only: linear in s s', s and 1,
+`quadratic.py`). The general actor-critic step (`jaxmvd.algorithms.ac_general`) differentiates
 apply with `jax.vjp`, whatever it computes.
 """
 from __future__ import annotations
@@ -18,6 +19,8 @@ from jaxmvd.config import ACTIVATIONS, PARAMETRISATIONS
 
 # "rbf" holds rbf_per_dim ** obs_dim weights per output; beyond this many it is refused.
 MAX_RBF_FEATURES = 10**6
+# "quadratic" (quadratic.py) beside config.PARAMETRISATIONS, which may not list it yet.
+NAMES = tuple(dict.fromkeys(PARAMETRISATIONS + ("quadratic",)))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,8 +34,11 @@ class Parametrisation:
 def check(name: str, what: str, cfg, obs_dim: int, low, high) -> None:
     """One-line ValueError for a parametrisation `name` (of the `what`: "policy" or "critic")
     that cannot be built for this config and observation."""
-    if name not in PARAMETRISATIONS:
-        raise ValueError(f"{what}={name!r} is unknown; allowed: {', '.join(PARAMETRISATIONS)}")
+    if name not in NAMES:
+        raise ValueError(f"{what}={name!r} is unknown; allowed: {', '.join(NAMES)}")
+    if name == "quadratic" and what == "policy":
+        raise ValueError("policy='quadratic' is a critic's parametrisation (see "
+                         "jaxmvd/parametrisations/quadratic.py): use 'linear', 'mlp' or 'rbf'")
     if name == "rbf":
         if low is None or high is None:
             raise ValueError(f"{what}='rbf' needs finite observation bounds (observation_low/"
@@ -54,7 +60,10 @@ def make(name: str, cfg, obs_dim: int, out_dim: int, low=None, high=None) -> Par
     if name == "mlp":
         from jaxmvd.parametrisations.mlp import make_mlp
         return make_mlp(obs_dim, out_dim, tuple(cfg.hidden), cfg.activation)
-    raise ValueError(f"unknown parametrisation {name!r}; allowed: {', '.join(PARAMETRISATIONS)}")
+    if name == "quadratic":
+        from jaxmvd.parametrisations.quadratic import make_quadratic
+        return make_quadratic(obs_dim, out_dim)
+    raise ValueError(f"unknown parametrisation {name!r}; allowed: {', '.join(NAMES)}")
 
 
 def num_params(name: str, cfg, obs_dim: int, out_dim: int) -> int:
@@ -63,9 +72,11 @@ def num_params(name: str, cfg, obs_dim: int, out_dim: int) -> int:
         return cfg.rbf_per_dim ** obs_dim * out_dim
     if name == "linear":
         return (obs_dim + 1) * out_dim
+    if name == "quadratic":
+        return (obs_dim * (obs_dim + 1) // 2 + obs_dim + 1) * out_dim
     sizes = (obs_dim,) + tuple(cfg.hidden) + (out_dim,)
     return int(sum((m + 1) * n for m, n in zip(sizes[:-1], sizes[1:])))
 
 
-__all__ = ["PARAMETRISATIONS", "ACTIVATIONS", "MAX_RBF_FEATURES", "Parametrisation", "make",
-           "check", "num_params"]
+__all__ = ["PARAMETRISATIONS", "NAMES", "ACTIVATIONS", "MAX_RBF_FEATURES", "Parametrisation",
+           "make", "check", "num_params"]
