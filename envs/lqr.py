@@ -30,8 +30,9 @@ overridden by keyword):
       B = 0.5 [[0, 0], [1, 0], [0, 0], [0, 1]], Q = I_4, R = 0.1 I_2, S0 = 0.25 I_4, T = 30.
   A is open-loop unstable (spectral radius 1.059); (A, B) is controllable, and the stationary
   LQR gain (about [[-1.43, -1.71, -0.02, 0], [-0.02, 0, -1.43, -1.71]]) puts the closed loop's
-  spectral radius at 0.91. At gamma 0.99: J(K=0, sigma=0) = -105 (-243 at sigma = 0.5), the
-  finite-horizon optimum -6.3.
+  spectral radius at 0.91. At gamma 0.99: J(K=0, sigma=0) = -105 (-243 at sigma = 0.5, where
+  ||dJ/d(K, b)|| = 2185), the finite-horizon optimum -6.310 (time-varying gains), the best
+  constant gain -6.325.
 
 Values of a policy, with T - t steps left (t = 0..T; V_T = 0), from the backward recursion
 with F = A + B K, Sigma = diag(sigma^2), P_T = 0, p_T = 0, c_T = 0:

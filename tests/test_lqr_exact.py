@@ -28,23 +28,40 @@ def case(name):
 def sampled(env, K, b, sigma, gamma, x, steps, key, episodes, first_action=None):
     """Discounted returns of `steps` steps of env.step from state x under the policy (the first
     action `first_action` if given), each episode with its own policy and process noise."""
-    K, b, sigma = (jnp.asarray(v, jnp.float32) for v in (K, b, sigma))
+    a0 = np.zeros(env.action_size) if first_action is None else first_action
+    run = _sampler(env, episodes)
+    return np.asarray(run(*(jnp.asarray(v, jnp.float32) for v in (K, b, sigma, gamma, x, a0)),
+                          steps, first_action is not None, key), np.float64)
 
-    def episode(k):
-        k_state, k_act = jax.random.split(k)
 
-        def step(carry, inputs):
-            state, discount, total = carry
-            i, k_t = inputs
-            a = K @ state.obs + b + sigma * jax.random.normal(k_t, b.shape)
-            if first_action is not None:
-                a = jnp.where(i == 0, jnp.asarray(first_action, jnp.float32), a)
-            nxt = env.step(state, a)
-            return (nxt, discount * gamma, total + discount * nxt.reward), None
-        inputs = (jnp.arange(steps), jax.random.split(k_act, steps))
-        (_, _, total), _ = jax.lax.scan(step, (env.reset_to(x, k_state), 1.0, 0.0), inputs)
-        return total
-    return np.asarray(jax.jit(jax.vmap(episode))(jax.random.split(key, episodes)), np.float64)
+_SAMPLERS = {}
+
+
+def _sampler(env, episodes):
+    """One compiled program per env: T steps, those past `steps` masked out."""
+    if (env, episodes) in _SAMPLERS:
+        return _SAMPLERS[env, episodes]
+    T = env.max_episode_steps
+
+    def run(K, b, sigma, gamma, x, a0, steps, fixed_first, key):
+        def episode(k):
+            k_state, k_act = jax.random.split(k)
+
+            def step(carry, inputs):
+                state, discount, total = carry
+                i, k_t = inputs
+                a = K @ state.obs + b + sigma * jax.random.normal(k_t, b.shape)
+                a = jnp.where((i == 0) & fixed_first, a0, a)
+                nxt = env.step(state, a)
+                total = total + jnp.where(i < steps, discount * nxt.reward, 0.0)
+                return (nxt, discount * gamma, total), None
+            inputs = (jnp.arange(T), jax.random.split(k_act, T))
+            init = (env.reset_to(x, k_state), jnp.float32(1.0), jnp.float32(0.0))
+            (_, _, total), _ = jax.lax.scan(step, init, inputs)
+            return total
+        return jax.vmap(episode)(jax.random.split(key, episodes))
+    _SAMPLERS[env, episodes] = jax.jit(run)
+    return _SAMPLERS[env, episodes]
 
 
 def z_score(returns, exact):
@@ -204,9 +221,11 @@ def test_best_constant_gain_is_a_maximum(name):
     K, J = env.best_constant_gain(gamma)
     with jax.enable_x64(True):
         zero_b = np.zeros(m)
-        J_at = lambda k, bb=zero_b, s=0.0: float(env.exact_return(k, bb, np.float64(s), gamma))  # noqa: E731
+
+        def J_at(k, bb=zero_b, s=0.0):
+            return float(env.exact_return(k, bb, np.float64(s), gamma))
         assert J_at(K) == pytest.approx(J, rel=1e-12)
-        g_K, g_b, _ = env.exact_gradient(K, zero_b, np.zeros(m), gamma)
+        g_K, _, _ = env.exact_gradient(K, zero_b, np.zeros(m), gamma)
         g0 = env.exact_gradient(np.zeros_like(K), zero_b, np.zeros(m), gamma)[0]
         assert np.linalg.norm(g_K) < 1e-6 * np.linalg.norm(g0)
         rng = np.random.default_rng(5)
