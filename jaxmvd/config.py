@@ -27,6 +27,7 @@ SIGMA_SCHEDULES = ("std", "variance", "learn")
 # looks (see Config's docstring; "current" and "frozen" are the paper's text).
 BRANCH_STATES = ("current", "next")
 PROBES = ("frozen", "mixed")
+Q_SOURCES = ("critic", "rollout", "oracle")
 # Parametrisations of the policy's mean and the critic, and optimisers: their registries'
 # names (`jaxmvd.parametrisations.names()`, `jaxmvd.optim.names()`); ACTIVATIONS is the mlp's,
 # MAX_WEIGHT_BYTES `jaxmvd.spec`'s. The algorithms: `jaxmvd.algorithms.names()`.
@@ -149,9 +150,23 @@ class Config:
         "1 = the return to the rollout's end)")})
     normalize_advantage: bool = field(default=True, metadata={"help": (
         "a2c: normalise SF's advantages (and MVD's Q+ - Q-, per coordinate) over the batch")})
-    branch_horizon: int = field(default=1, metadata={"static": True, "help": (
-        "a2c: steps each MVD branch runs under the policy before it bootstraps, the first "
-        "included (1: Q(s, a+-) = r+- + gamma V(s'+-))")})
+    q_source: str = field(default="critic", metadata={"static": True, "help": (
+        "where the actor's Q-values come from: 'critic' (Q(s, a) = r + gamma V(s') with the "
+        "learned critic, the paper's), 'rollout' (simulated returns: SF's reward-to-go, MVD's "
+        "+ and - branches continuing under the policy with common random numbers, the critic "
+        "only where a branch stops before the episode ends) or 'oracle' (the exact Q^pi of the "
+        "current policy, on envs that provide it: the LQRs with the linear policy); anything "
+        "but 'critic' trains on the general path")})
+    branch_horizon: Optional[int] = field(default=None, metadata={"static": True, "help": (
+        "q_source 'rollout': the steps each MVD branch runs under the policy, the first "
+        "included, before it bootstraps with the critic (none = to the episode's end, no "
+        "bootstrap); only with q_source 'rollout' and an estimator with branches")})
+    critic_time: bool = field(default=False, metadata={"static": True, "help": (
+        "append the time left (T - t)/T to the critic's input, so that it can represent a "
+        "finite-horizon value (general path)")})
+    truth_samples: Optional[int] = field(default=None, metadata={"static": True, "help": (
+        "draws per epoch of the gradient-truth probe on envs with an exact gradient (none = "
+        "100 there; independent of grad_variance_samples)")})
 
     # The docstring's per-field part is the fields' help: one text for it and for --help.
     __doc__ += "\n    Fields:\n\n" + "".join(
@@ -291,15 +306,38 @@ class Config:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be True or False")
         self._validate_switch()
         self._validate_general()
+        self._validate_q_source()
         self._validate_algorithm()
 
     @property
     def general(self) -> bool:
         """Whether the config needs the general path (parametrisations other than rbf, or an
         optimiser other than sgd, or algorithm a2c); an env with several actions needs it too."""
-        return self.algorithm != "ac" or (
+        return self.algorithm != "ac" or self.q_source != "critic" or self.critic_time or (
             self.policy, self.critic, self.actor_optimizer, self.critic_optimizer) != (
             "rbf", "rbf", "sgd", "sgd")
+
+    def _validate_q_source(self) -> None:
+        """q_source, branch_horizon, critic_time, truth_samples (the env-dependent checks, e.g.
+        oracle on an env without exact Q, run in `jaxmvd.trainer.check`)."""
+        if self.q_source not in Q_SOURCES:
+            raise ValueError(f"q_source={self.q_source!r} is unknown; allowed: "
+                             f"{', '.join(Q_SOURCES)}")
+        if self.branch_horizon is not None:
+            check_int("branch_horizon", self.branch_horizon, 1)
+            if self.q_source != "rollout":
+                raise ValueError(
+                    f"branch_horizon={self.branch_horizon} applies to q_source='rollout' only "
+                    f"(branches continuing under the policy); with q_source={self.q_source!r} "
+                    f"leave it at None, or use q_source='rollout', "
+                    f"branch_horizon={self.branch_horizon}")
+            if not est.get(self.estimator).has_branches:
+                raise ValueError(f"branch_horizon={self.branch_horizon} needs MVD's branches; "
+                                 f"estimator={self.estimator!r} has none: leave it at None")
+        if not isinstance(self.critic_time, bool):
+            raise ValueError(f"critic_time={self.critic_time!r} must be True or False")
+        if self.truth_samples is not None:
+            check_int("truth_samples", self.truth_samples, 2)
 
     def _validate_algorithm(self) -> None:
         """cfg.algorithm registered (`jaxmvd.algorithms`), the fields only other algorithms use
@@ -367,7 +405,7 @@ jax.tree_util.register_dataclass(
     meta_fields=[f.name for f in dataclasses.fields(Config) if f.metadata.get("static")],
 )
 
-__all__ = ["Config", "ESTIMATORS", "SIGMA_SCHEDULES", "BRANCH_STATES", "PROBES", "PARAMETRISATIONS",
+__all__ = ["Config", "ESTIMATORS", "SIGMA_SCHEDULES", "BRANCH_STATES", "PROBES", "Q_SOURCES", "PARAMETRISATIONS",
            "OPTIMIZERS", "ACTIVATIONS", "MAX_WEIGHT_BYTES"]
 
 # The presets: name -> a factory (env, estimator, **overrides) -> Config. The command line's

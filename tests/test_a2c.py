@@ -39,7 +39,8 @@ def test_env_steps_count_every_branch_step():
     assert a2c.updates_per_epoch(base, 200) == 25
     assert a2c.env_steps_per_epoch(base, 1, 200) == 16 * 8 * 25
     assert a2c.env_steps_per_epoch(base.replace(estimator="mvd"), 1, 200) == 3 * 16 * 8 * 25
-    assert a2c.env_steps_per_epoch(base.replace(estimator="mvd", branch_horizon=3), 1,
+    assert a2c.env_steps_per_epoch(base.replace(estimator="mvd", q_source="rollout",
+                                                branch_horizon=3), 1,
                                    200) == (1 + 2 * 3) * 16 * 8 * 25
     learn = base.replace(estimator="mvd", sigma_schedule="learn")
     assert a2c.branch_actions_per_step(learn, 2) == 8          # 2D mean + 2D std branches
@@ -54,12 +55,13 @@ def test_env_steps_count_every_branch_step():
     assert res.summary()["env_steps"] == 3 * per and res.summary()["algorithm"] == "a2c"
 
 
-@pytest.mark.parametrize("estimator, horizon", [("sf", 1), ("mvd", 5)])
-def test_first_update_points_along_the_true_gradient(estimator, horizon):
+@pytest.mark.parametrize("estimator, source", [("sf", dict()),
+                                               ("mvd", dict(q_source="rollout", branch_horizon=5))])
+def test_first_update_points_along_the_true_gradient(estimator, source):
     """On the 1-D LQR the epoch's first update direction agrees with dJ/d(K, b): mean cosine
     well above 0 over runs (a sign or scale slip in the estimator's slot sends it to <= 0)."""
     cfg = Config.a2c("lqr-1d", estimator, policy="linear", critic="mlp", num_seeds=4, epochs=8,
-                     actor_lr=1e-2, branch_horizon=horizon)
+                     actor_lr=1e-2, **source)
     res = train(cfg, jax.random.key(1))
     assert res.grad_cosine is not None and res.probe_cosine is None
     assert np.nanmean(res.grad_cosine[:, 0, :4]) > 0.5
@@ -119,7 +121,9 @@ def test_gymnax_reacher_trains_sf_and_mvd():
     (dict(rollout_length=2.5), "rollout_length=2.5 must be an integer"),
     (dict(gae_lambda=1.5), "gae_lambda=1.5 must be <= 1"),
     (dict(normalize_advantage="yes"), "normalize_advantage='yes' must be True or False"),
-    (dict(branch_horizon=3, estimator="sf"), "branch_horizon=3 needs MVD's branches"),
+    (dict(q_source="rollout", branch_horizon=3, estimator="sf"),
+     "branch_horizon=3 needs MVD's branches"),
+    (dict(branch_horizon=3), "branch_horizon=3 applies to q_source='rollout' only"),
     (dict(probe="mixed"), "probe='mixed' is algorithm 'ac''s"),
 ])
 def test_bad_a2c_values_are_one_line_errors(changes, message):
@@ -128,7 +132,7 @@ def test_bad_a2c_values_are_one_line_errors(changes, message):
 
 
 @pytest.mark.parametrize("field, value", [("num_envs", 4), ("rollout_length", 2),
-                                          ("gae_lambda", 0.5), ("branch_horizon", 2)])
+                                          ("gae_lambda", 0.5)])
 def test_a2c_fields_are_refused_with_algorithm_ac(field, value):
     with pytest.raises(ValueError, match=f"{field}=.* applies to algorithm='a2c' only"):
         Config.paper("pendulum", "mvd", **{field: value}).validate()

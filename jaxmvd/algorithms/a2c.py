@@ -81,10 +81,15 @@ def branch_actions_per_step(cfg, action_dim: int) -> int:
     return k + (1 if e.pathwise else 0)
 
 
+def horizon(cfg) -> int:
+    """The steps of each MVD branch: q_source 'rollout''s branch_horizon, else 1 (r + gamma V)."""
+    return cfg.branch_horizon if cfg.q_source == "rollout" else 1
+
+
 def env_steps_per_update(cfg, action_dim: int) -> int:
     """E T (1 + K H): the env steps of one rollout, branch steps included."""
     k = branch_actions_per_step(cfg, action_dim)
-    return cfg.num_envs * cfg.rollout_length * (1 + k * cfg.branch_horizon)
+    return cfg.num_envs * cfg.rollout_length * (1 + k * horizon(cfg))
 
 
 def env_steps_per_epoch(cfg, action_dim: int, length: int) -> int:
@@ -131,12 +136,11 @@ class Carry(NamedTuple):
 class A2C(Runner):
     """The per-run computation of A2C."""
 
-    FIELDS = ("num_envs", "rollout_length", "gae_lambda", "normalize_advantage",
-              "branch_horizon")
+    FIELDS = ("num_envs", "rollout_length", "gae_lambda", "normalize_advantage")
 
     @classmethod
     def validate(cls, cfg) -> None:
-        for name in ("num_envs", "rollout_length", "branch_horizon"):
+        for name in ("num_envs", "rollout_length"):
             check_int(name, getattr(cfg, name), 1)
         check_real("gae_lambda", cfg.gae_lambda, lo=0.0, hi=1.0, lo_open=False)
         if not isinstance(cfg.normalize_advantage, (bool, jax.core.Tracer)):
@@ -148,9 +152,12 @@ class A2C(Runner):
         if cfg.mvd_branch_state != "current":
             raise ValueError(f"mvd_branch_state={cfg.mvd_branch_state!r} is algorithm 'ac''s; "
                              "algorithm='a2c' branches from s_t: use 'current'")
-        if cfg.branch_horizon != 1 and not est.get(cfg.estimator).has_branches:
-            raise ValueError(f"branch_horizon={cfg.branch_horizon} needs MVD's branches; "
-                             f"estimator={cfg.estimator!r} has none: use 1")
+        if cfg.q_source == "oracle":
+            raise ValueError("q_source='oracle' is not implemented for algorithm='a2c' yet; "
+                             "use 'critic' or 'rollout'")
+        if cfg.q_source == "rollout" and cfg.branch_horizon is None:
+            raise ValueError("q_source='rollout' with algorithm='a2c' needs a branch_horizon "
+                             "(an integer >= 1) for now")
 
     def __init__(self, cfg, env, spec):
         super().__init__(cfg, env, spec)
@@ -191,7 +198,7 @@ class A2C(Runner):
         keep = self.continuation(cfg, first.done, t_env)
         ret, disc, state = first.reward, cfg.gamma * keep, first
         alive = 1.0 - first.done
-        for h in range(1, cfg.branch_horizon):  # static and short (1 by default: no loop)
+        for h in range(1, horizon(cfg)):  # static and short (1 by default: no loop)
             k = jax.random.fold_in(key, h)
             mu = jax.vmap(actor.apply, in_axes=(None, 0))(theta, state.obs)
             a = est.gaussian_action(mu, sigma, est.normal_noise(k, mu.shape))

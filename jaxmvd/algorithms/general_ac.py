@@ -81,6 +81,12 @@ class GeneralAC(Runner):
     """The paper's actor-critic for any parametrisation, optimiser and action dimension."""
 
     @classmethod
+    def validate(cls, cfg) -> None:
+        if cfg.q_source != "critic" or cfg.critic_time:
+            raise ValueError(f"q_source={cfg.q_source!r} / critic_time={cfg.critic_time!r} are "
+                             "not implemented for algorithm='ac' yet; use q_source='critic'")
+
+    @classmethod
     def variant(cls, cfg, env) -> type:
         """`FastAC` where cfg on env takes the fast path (`jaxmvd.spec.uses_fast_path`)."""
         return FastAC if uses_fast_path(cfg, env) else cls
