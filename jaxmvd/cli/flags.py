@@ -14,7 +14,7 @@ import envs
 from jaxmvd import algorithms, optim, parametrisations
 from jaxmvd.backend import NO_CACHE_VARIABLE, default_cache_dir
 from jaxmvd.config import (ACTIVATIONS, BRANCH_STATES, MAX_WEIGHT_BYTES, PRESETS, PROBES,
-                           SIGMA_SCHEDULES, Config)
+                           Q_SOURCES, SIGMA_SCHEDULES, Config)
 from jaxmvd.distributed import DEFAULT_AUTO_TIMEOUT, DEFAULT_TIMEOUT
 from jaxmvd.estimators import check_kind
 
@@ -53,7 +53,7 @@ def choices() -> dict:
     shapes = parametrisations.names()
     optimisers = optim.names()
     return {"sigma_schedule": SIGMA_SCHEDULES, "mvd_branch_state": BRANCH_STATES,
-            "probe": PROBES, "algorithm": algorithms.names(),
+            "probe": PROBES, "q_source": Q_SOURCES, "algorithm": algorithms.names(),
             "policy": shapes, "critic": shapes, "activation": ACTIVATIONS,
             "actor_optimizer": optimisers, "critic_optimizer": optimisers}
 
