@@ -20,7 +20,7 @@ from jaxmvd import Config, train
 from jaxmvd import parametrisations
 from jaxmvd import optim
 from jaxmvd.algorithms.general_ac import GeneralAC
-from jaxmvd.spec import env_spec
+from jaxmvd.spec import env_spec, uses_fast_path
 from jaxmvd.trainer import execute, make_result, run_keys
 from tests.point_mass import PointMass
 
@@ -179,3 +179,20 @@ def test_rbf_parametrisation_is_the_dense_rbf_grid():
             obs = jax.random.uniform(jax.random.key(i), low.shape, minval=low, maxval=high)
             chex.assert_trees_all_close(net.apply(jnp.eye(rbf.num_features), obs),
                                         rbf.dense(obs), atol=1e-6)
+
+
+def test_rbf_with_two_actions_trains_on_the_general_path():
+    """The rule README, docs/cli.md and the code state alike (issue 27 item 9): rbf needs finite
+    observation bounds, not one action; with two actions it trains on the general path (one
+    weight vector per action coordinate), and without bounds it is a one-line error."""
+    env = PointMass(dim=2, length=5)
+    cfg = Config(env="pendulum", estimator="mvd", policy="rbf", critic="rbf", rbf_per_dim=3,
+                 epochs=2, num_seeds=1, num_repeats=1)
+    assert not uses_fast_path(cfg, env)
+    res = train(cfg, 0, env=env)
+    assert res.sigma.shape == (1, 1, 2, 2) and res.grad_variance_per_action.shape == (1, 1, 2, 2)
+    assert res.actor_weights.shape == (1, 1, 3 ** 2 * 2) and not res.diverged
+    unbounded = PointMass(dim=2, length=5)
+    unbounded.observation_low = unbounded.observation_high = None
+    with pytest.raises(ValueError, match="policy='rbf' needs finite observation bounds"):
+        train(cfg, 0, env=unbounded)
