@@ -1,6 +1,7 @@
 """What the env says of itself, and the set-up checks of env and config that run before anything
 compiles: `env_spec` (the observation bounds and episode length, as an `EnvSpec`), the memory
-check (`weight_bytes`, `WeightMemoryError`) and which form of actor-critic a config takes
+check (`weight_bytes`, `WeightMemoryError`; `RunMemoryError` for what a runner counts beyond
+the weights, `jaxmvd.algorithms.Runner.memory_per_run`) and which form of actor-critic a config takes
 (`uses_fast_path`).
 
 The algorithms see the environment only through brax's `Env` interface (`reset`, `step`,
@@ -43,6 +44,27 @@ class WeightMemoryError(ValueError):
             f"{obs_dim} observation dims) x 2 (actor, critic) float32 take "
             f"{self.bytes / 2**30:.1f} GiB, more than max_weight_bytes={limit / 2**30:.3g} GiB")
 
+
+class RunMemoryError(ValueError):
+    """A config whose runs together hold more than the memory limit, counted by its runner
+    (`jaxmvd.algorithms.Runner.memory_per_run`: e.g. A2C's rollout batch); the message names the
+    largest part, its fields and the figures. Attributes: part (the largest `MemoryPart`),
+    per_run and bytes (all runs), limit."""
+
+    def __init__(self, cfg, part, per_run: int, limit: int):
+        self.part, self.per_run, self.limit = part, per_run, limit
+        self.bytes = per_run * cfg.num_runs
+        lower = " or ".join(part.fields + ("num_seeds", "num_repeats"))
+        super().__init__(
+            f"{part.what} take {_gib(part.bytes)} per run ({_gib(per_run)} with the rest it "
+            f"holds) x num_seeds={cfg.num_seeds} x num_repeats={cfg.num_repeats} = "
+            f"{_gib(self.bytes)}, more than max_weight_bytes={limit / 2**30:.3g} GiB "
+            f"(--max-memory); lower {lower}")
+
+
+def _gib(size: int) -> str:
+    gib = size / 2**30
+    return f"{gib:.0f} GiB" if gib >= 100 else f"{gib:.3g} GiB"
 
 
 def uses_fast_path(cfg, env) -> bool:
@@ -144,5 +166,5 @@ def weight_bytes(cfg, env) -> int:
     return 2 * 4 * cfg.rbf_per_dim ** len(np.asarray(base.observation_low)) * cfg.num_runs
 
 
-__all__ = ["EnvSpec", "MAX_WEIGHT_BYTES", "WeightMemoryError", "env_spec", "episode_length",
+__all__ = ["EnvSpec", "MAX_WEIGHT_BYTES", "RunMemoryError", "WeightMemoryError", "env_spec", "episode_length",
            "uses_fast_path", "weight_bytes"]

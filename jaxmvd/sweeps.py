@@ -33,10 +33,9 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-from jaxmvd.algorithms import make_runner
+from jaxmvd.algorithms import make_runner, runner_class
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
 from jaxmvd.result import Result
-from jaxmvd.spec import weight_bytes
 from jaxmvd.trainer import check, check_call, execute, make_result, run_keys, warn_if_one_core
 
 # The Config fields a sweep vmaps (pytree leaves) and those that change the program.
@@ -301,7 +300,7 @@ def plan(cfg: Config, axes: dict, brax_env, max_weight_bytes, point_config=None)
                 raise ValueError(f"{err} {point}") from None
         if brax_env is None:
             envs_made[base.env] = env
-        per_point = weight_bytes(base, env)
+        per_point = runner_class(base, env).bytes_per_run(base, env) * base.num_runs
         size = min(len(leaf_points), max(1, max_weight_bytes // per_point))
         batches = [leaf_points[i:i + size] for i in range(0, len(leaf_points), size)]
         plans.append((fixed, base, env, batches, size))
@@ -359,7 +358,8 @@ def sweep(cfg: Config, key, *, chunk_epochs: Optional[int] = None,
     for `train`; the callback's dict also has computation and computations (1-based index and
     count), label and points. The default callback ("auto", `TerminalProgress`) prints one
     progress line at a time when stderr is a terminal and nothing otherwise; None is silent.
-    max_weight_bytes: the weights (actor and critic, float32) one computation may hold. A sweep
+    max_weight_bytes: what one computation may hold (the weights, and what its algorithm holds
+    per run beyond them: `Runner.memory_per_run`). A sweep
     whose points' weights exceed it runs in groups of points that fit, one after another;
     a point whose own weights exceed it is refused before anything compiles.
     point_config: optional, static values -> Config for each combination of the static axes'

@@ -41,7 +41,8 @@ from jaxmvd.spec import env_spec
 
 def check(cfg: Config, env=None, max_weight_bytes: int = MAX_WEIGHT_BYTES):
     """Every check `train` makes before compiling (config values, env interface, memory: the
-    runs' weights within max_weight_bytes, else WeightMemoryError); returns the env. Raises
+    runs' weights within max_weight_bytes, else WeightMemoryError, and all the runner holds,
+    else RunMemoryError); returns the env. Raises
     ValueError with a one-line message naming the bad value."""
     if not isinstance(cfg, Config):
         raise TypeError(f"cfg must be a jaxmvd.Config, got {type(cfg).__name__}")
@@ -52,6 +53,7 @@ def check(cfg: Config, env=None, max_weight_bytes: int = MAX_WEIGHT_BYTES):
     if env is None:
         env = envs.make(cfg.env)
     env_spec(env, cfg, max_weight_bytes)
+    algorithms.check_memory(cfg, env, max_weight_bytes)
     return env
 
 

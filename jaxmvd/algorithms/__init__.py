@@ -16,7 +16,7 @@ file of jaxmvd/ changes; tests/reinforce_algorithm.py is an example).
 from __future__ import annotations
 
 from jaxmvd.algorithms.a2c import A2C
-from jaxmvd.algorithms.base import Runner, fields_of_others, get, names, register
+from jaxmvd.algorithms.base import MemoryPart, Runner, fields_of_others, get, names, register
 from jaxmvd.algorithms.fast_ac import FastAC
 from jaxmvd.algorithms.general_ac import GeneralAC
 from jaxmvd.spec import env_spec
@@ -29,9 +29,20 @@ def make_runner(cfg, env) -> Runner:
     """The runner of cfg on env: the registered class of cfg.algorithm, or the variant it
     names for them (`Runner.variant`: "ac" takes `FastAC` on the fast path), built with the
     env's spec."""
-    cls = get(cfg.algorithm).variant(cfg, env)
+    cls = runner_class(cfg, env)
     return cls(cfg, env, env_spec(env, cfg))
 
 
+def runner_class(cfg, env) -> type:
+    """The Runner class that runs cfg on env (`make_runner`'s, unbuilt)."""
+    return get(cfg.algorithm).variant(cfg, env)
+
+
+def check_memory(cfg, env, max_weight_bytes: int) -> None:
+    """`jaxmvd.spec.RunMemoryError` where cfg's runs hold more than max_weight_bytes
+    (`Runner.check_memory`: what the algorithm holds per run, not only its weights)."""
+    runner_class(cfg, env).check_memory(cfg, env, max_weight_bytes)
+
+
 __all__ = ["Runner", "FastAC", "GeneralAC", "A2C", "register", "get", "names", "make_runner",
-           "fields_of_others"]
+           "runner_class", "check_memory", "MemoryPart", "fields_of_others"]

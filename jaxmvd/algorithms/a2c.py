@@ -52,7 +52,7 @@ import jax.numpy as jnp
 from jaxmvd import diagnostics
 from jaxmvd import estimators as est
 from jaxmvd.algorithms import shared
-from jaxmvd.algorithms.base import Runner
+from jaxmvd.algorithms.base import MemoryPart, Runner
 from jaxmvd.algorithms.shared import Params
 from jaxmvd.checks import check_int, check_real
 from jaxmvd.optim import ascend
@@ -164,6 +164,23 @@ class A2C(Runner):
         self.obs_dim, self.action_dim = shared.dims(env)
         self.truth = shared.has_exact_gradient(cfg, env, self.length)
         self.updates = updates_per_epoch(cfg, self.length)
+
+    @classmethod
+    def memory_per_run(cls, cfg, env) -> list:
+        """The weights, the rollout batch (per sample: s, s', a, r, done, trunc, the estimator's
+        noise, and per branch its return, discount and last observation), the E envs' states
+        (and their resets) and the probe's draws at them (D + 2 obs + 2 floats each)."""
+        obs, d = shared.dims(env)
+        k = branch_actions_per_step(cfg, d)
+        sample = 2 * obs + 4 * d + 3 + k * (2 + obs)
+        e, t, g = cfg.num_envs, cfg.rollout_length, cfg.grad_variance_samples
+        return super().memory_per_run(cfg, env) + [
+            MemoryPart(f"the rollout batches of num_envs={e} x rollout_length={t} x {sample} "
+                       "floats", 4 * e * t * sample, ("num_envs", "rollout_length")),
+            MemoryPart(f"the states of num_envs={e} envs", 4 * e * 2 * (2 * obs + 4),
+                       ("num_envs",)),
+            MemoryPart(f"the probe's num_envs={e} x grad_variance_samples={g} draws",
+                       4 * e * g * (d + 2 * obs + 2), ("num_envs", "grad_variance_samples"))]
 
     def env_steps_per_epoch(self, cfg) -> int:
         return env_steps_per_epoch(cfg, self.action_dim, self.length)

@@ -21,21 +21,33 @@ defines, beside the lane plumbing given here once (`chunk`, `grouped_chunk`, `co
   stack of them as (N, F) NumPy (Result.actor_weights, critic_weights);
 - `feature_count(cfg)`: the actor's features or parameters per run (env_info num_features);
 - `env_steps_per_epoch(cfg)`: the env steps of one epoch where the algorithm counts them
-  (Result.env_steps; default None: not reported).
+  (Result.env_steps; default None: not reported);
+- `memory_per_run(cfg, env)` (classmethod): what one run holds, as `MemoryPart`s (default: the
+  weights, `jaxmvd.spec.weight_bytes`); `bytes_per_run` sums them, and `check_memory` refuses a
+  config whose runs together hold more than max_weight_bytes, before anything compiles.
 
 `register(name, cls)` adds an algorithm; `jaxmvd.algorithms` registers the built-in ones.
 """
 from __future__ import annotations
 
 import abc
-from typing import Optional
+from typing import NamedTuple, Optional
 
 import jax
 
-from jaxmvd.spec import EnvSpec
+from jaxmvd.spec import EnvSpec, RunMemoryError, weight_bytes
 
 # The Result arrays every runner's epoch gives (beside "finite").
 OUTPUTS = ("returns", "eval_returns", "grad_variance", "sigma")
+
+
+class MemoryPart(NamedTuple):
+    """A part of what one run holds: `what` (a phrase naming the Config fields that set its
+    size, e.g. "the rollout batch of num_envs=16 x rollout_length=8 x 21 floats"), its bytes,
+    and `fields`, the fields that lower it."""
+    what: str
+    bytes: int
+    fields: tuple = ()
 
 
 class Runner(abc.ABC):
@@ -83,7 +95,29 @@ class Runner(abc.ABC):
         """The env steps of one epoch, the same for every run; None where not counted."""
         return None
 
+    @classmethod
+    def memory_per_run(cls, cfg, env) -> list:
+        """[MemoryPart]: what one run of cfg on env holds (default: its float32 weights and
+        optimiser states, as `jaxmvd.spec.weight_bytes` counts them)."""
+        return [MemoryPart("the weights", weight_bytes(cfg, env) // cfg.num_runs,
+                           ("policy", "critic", "rbf_per_dim"))]
+
     # --- given once -----------------------------------------------------------------------------
+    @classmethod
+    def bytes_per_run(cls, cfg, env) -> int:
+        """The bytes one run of cfg on env holds (the sum of `memory_per_run`)."""
+        return sum(part.bytes for part in cls.memory_per_run(cfg, env))
+
+    @classmethod
+    def check_memory(cls, cfg, env, max_weight_bytes: int) -> None:
+        """`RunMemoryError` (one line, naming the largest part and its fields) where cfg's runs
+        together hold more than max_weight_bytes."""
+        parts = cls.memory_per_run(cfg, env)
+        per_run = sum(part.bytes for part in parts)
+        if per_run * cfg.num_runs > max_weight_bytes:
+            raise RunMemoryError(cfg, max(parts, key=lambda p: p.bytes), per_run,
+                                 max_weight_bytes)
+
     def continuation(self, cfg, done, t):
         """1 where V(s') bootstraps: 0 at a true termination, and at the time limit unless
         bootstrap_on_truncation."""
@@ -157,4 +191,4 @@ def fields_of_others(name: str) -> dict:
     return out
 
 
-__all__ = ["Runner", "OUTPUTS", "register", "names", "get", "fields_of_others"]
+__all__ = ["Runner", "MemoryPart", "OUTPUTS", "register", "names", "get", "fields_of_others"]

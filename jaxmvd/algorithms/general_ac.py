@@ -44,14 +44,15 @@ import jax.numpy as jnp
 
 from jaxmvd import diagnostics
 from jaxmvd import estimators as est
+from jaxmvd import parametrisations
 from jaxmvd.algorithms import shared
-from jaxmvd.algorithms.base import Runner
+from jaxmvd.algorithms.base import MemoryPart, Runner
 from jaxmvd.algorithms.fast_ac import FastAC
 from jaxmvd.algorithms.shared import Params
 from jaxmvd.optim import ascend
 from jaxmvd.result import within_bound
 from jaxmvd.schedule import learns_sigma, sigma as scheduled_sigma
-from jaxmvd.spec import uses_fast_path
+from jaxmvd.spec import episode_length, uses_fast_path
 
 # The truth probe's keys are fold_in(probe key, TRUTH_STREAM) (the std probe uses fold_in(., n)).
 TRUTH_STREAM = 2**31 - 1
@@ -95,6 +96,24 @@ class GeneralAC(Runner):
         super().__init__(cfg, env, spec)
         self.obs_dim, self.action_dim = shared.dims(env)
         self.truth = shared.has_exact_gradient(cfg, env, self.length)
+
+    @classmethod
+    def memory_per_run(cls, cfg, env) -> list:
+        """The weights, the probe's grad_variance_samples draws (D + 2 obs + 2 floats each) and,
+        where the gradient truth runs, the truth probe's episodes (each its own State and
+        summed direction, 2 P + 2 obs + 4 floats; P the policy's parameters)."""
+        obs, d = shared.dims(env)
+        g = cfg.grad_variance_samples
+        parts = super().memory_per_run(cfg, env) + [
+            MemoryPart(f"the probe's grad_variance_samples={g} draws", 4 * g * (d + 2 * obs + 2),
+                       ("grad_variance_samples",))]
+        if shared.has_exact_gradient(cfg, env, episode_length(env, cfg)):
+            name, n = (("truth_samples", cfg.truth_samples) if cfg.truth_samples is not None
+                       else ("grad_variance_samples", g))
+            p = parametrisations.num_params(cfg.policy, cfg, obs, d)
+            parts.append(MemoryPart(f"the truth probe's {name}={n} episodes",
+                                    4 * n * (2 * p + 2 * obs + 4), (name,)))
+        return parts
 
     def feature_count(self, cfg):
         return shared.feature_count(self, cfg)
