@@ -27,4 +27,13 @@ def check_real(name, value, lo=None, hi=None, lo_open=True):
         raise ValueError(f"{name}={value!r} must be <= {hi}")
 
 
-__all__ = ["check_int", "check_real"]
+def same_value(value, default) -> bool:
+    """value equals default (numbers to 1e-6 relative; anything else by ==): whether a field
+    was left at its default."""
+    try:
+        return math.isclose(float(value), float(default), rel_tol=1e-6)
+    except (TypeError, ValueError):
+        return value == default
+
+
+__all__ = ["check_int", "check_real", "same_value"]

@@ -7,7 +7,6 @@ RBF width) are pytree leaves, so a sweep over them is one more `vmap` (`jaxmvd.s
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import field
 from typing import Optional
 
@@ -16,7 +15,7 @@ import jax
 import envs
 from jaxmvd import algorithms, optim, parametrisations
 from jaxmvd import estimators as est
-from jaxmvd.checks import check_int, check_real
+from jaxmvd.checks import check_int, check_real, same_value
 from jaxmvd.estimators import ESTIMATORS, check_kind
 from jaxmvd.parametrisations import ACTIVATIONS
 from jaxmvd.spec import MAX_WEIGHT_BYTES
@@ -306,6 +305,8 @@ class Config:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be True or False")
         self._validate_switch()
         self._validate_general()
+        parametrisations.check_fields(self)
+        self._validate_sigma_lr()
         self._validate_q_source()
         self._validate_algorithm()
 
@@ -346,7 +347,7 @@ class Config:
         plain = Config()
         for name, owners in algorithms.fields_of_others(self.algorithm).items():
             value, default = getattr(self, name), getattr(plain, name)
-            if not isinstance(value, jax.core.Tracer) and not _same_value(value, default):
+            if not isinstance(value, jax.core.Tracer) and not same_value(value, default):
                 allowed = " or ".join(f"algorithm={o!r}" for o in owners)
                 raise ValueError(f"{name}={value!r} applies to {allowed} only; with "
                                  f"algorithm={self.algorithm!r} leave it at {default!r}")
@@ -370,6 +371,14 @@ class Config:
             raise ValueError(f"hidden={hidden!r} must be a non-empty tuple of layer sizes >= 1, "
                              "e.g. (64, 64)")
 
+    def _validate_sigma_lr(self) -> None:
+        """sigma_lr only where sigma is learned (it does nothing otherwise)."""
+        default = Config.__dataclass_fields__["sigma_lr"].default
+        if self.sigma_schedule != "learn" and not isinstance(self.sigma_lr, jax.core.Tracer) \
+                and not same_value(self.sigma_lr, default):
+            raise ValueError(f"sigma_lr={self.sigma_lr!r} applies to sigma_schedule='learn' only "
+                             f"(here {self.sigma_schedule!r}); leave it at {default!r}")
+
     def _validate_switch(self) -> None:
         kind, epoch = self.switch_estimator, self.switch_epoch
         if kind is None and epoch is None:
@@ -389,14 +398,6 @@ class Config:
         if isinstance(epoch, bool) or not isinstance(epoch, int) or not 1 <= epoch < self.epochs:
             raise ValueError(f"switch_epoch={epoch!r} must be an integer in 1..{self.epochs - 1} "
                              f"(epochs={self.epochs})")
-
-
-def _same_value(value, default) -> bool:
-    """value equals default (numbers to 1e-6 relative; anything else by ==)."""
-    try:
-        return math.isclose(float(value), float(default), rel_tol=1e-6)
-    except (TypeError, ValueError):
-        return value == default
 
 
 jax.tree_util.register_dataclass(

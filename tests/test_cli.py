@@ -542,7 +542,8 @@ def test_compile_cache_flag_and_variable_turn_it_off(tmp_path):
 def test_run_with_an_mlp_policy_and_adam_writes_the_folder(tmp_path):
     out = tmp_path / "out"
     proc = cli("jaxmvd.run", "--env", "pendulum", "--estimator", "mvd", "--policy", "mlp",
-               "--hidden", "8,8", "--actor-optimizer", "adam", "--critic", "linear", *TINY,
+               "--hidden", "8,8", "--actor-optimizer", "adam", "--critic", "linear",
+               "--seeds", "2", "--repeats", "1",   # no rbf: --rbf-per-dim would do nothing
                "--epochs", 2, "--out", out, cwd=tmp_path, timeout=240)
     assert proc.returncode == 0, proc.stderr
     assert_no_traceback(proc.stderr)

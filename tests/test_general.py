@@ -83,10 +83,13 @@ def test_two_dimensional_actions_learn_on_a_point_mass(policy, critic, opt):
     """D = 2: the policy learns to push the point mass to the origin (returns rise), for every
     parametrisation and estimator family; the probe reports each coordinate's variance."""
     env = PointMass(dim=2, length=20)
-    cfg = Config(env="pendulum", estimator="mvd", policy=policy, critic=critic, hidden=(16,),
+    # each parametrisation's own fields only where it is used (Config.validate refuses others)
+    own = dict(hidden=(16,)) if "mlp" in (policy, critic) else {}
+    own.update(dict(rbf_per_dim=5, rbf_width=0.3) if "rbf" in (policy, critic) else {})
+    cfg = Config(env="pendulum", estimator="mvd", policy=policy, critic=critic,
                  actor_optimizer=opt, critic_optimizer=opt, epochs=40, num_seeds=3, num_repeats=1,
                  actor_lr=3e-3 if opt != "sgd" else 3e-2, critic_lr=1e-2, gamma=0.9,
-                 sigma_init=0.5, sigma_final=0.2, rbf_per_dim=5, rbf_width=0.3)
+                 sigma_init=0.5, sigma_final=0.2, **own)
     res = train(cfg, 0, env=env)
     assert res.grad_variance_per_action.shape == (3, 1, 40, 2)
     np.testing.assert_allclose(res.grad_variance, res.grad_variance_per_action.sum(-1), rtol=1e-5)

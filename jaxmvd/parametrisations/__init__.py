@@ -10,9 +10,18 @@ hand-written in `mlp.py`), "quadratic" (the critic's only: linear in s_i s_j, s 
 `quadratic.py`). The general actor-critic (`jaxmvd.algorithms.general_ac`)
 differentiates apply with `jax.vjp`, whatever it computes. `REGISTRY` is the one list of them:
 each module gives `make(cfg, obs_dim, out_dim, low, high)` and `num_params(cfg, obs_dim,
-out_dim)` (the count the memory check uses and the built one reports).
+out_dim)` (the count the memory check uses and the built one reports), and a module that reads
+Config fields of its own lists them as `FIELDS` (rbf: rbf_per_dim, rbf_width; mlp: hidden,
+activation): `check_fields` refuses them away from their defaults where neither the policy nor
+the critic uses that parametrisation.
 """
 from __future__ import annotations
+
+import dataclasses
+
+import jax
+
+from jaxmvd.checks import same_value
 
 from jaxmvd.parametrisations import linear, mlp, quadratic, rbf
 from jaxmvd.parametrisations.base import Parametrisation
@@ -55,6 +64,23 @@ def check(name: str, what: str, cfg, obs_dim: int, low, high) -> None:
                              f"{MAX_RBF_FEATURES}: use 'linear' or 'mlp'")
 
 
+def check_fields(cfg) -> None:
+    """One-line ValueError for a parametrisation's own field (its module's `FIELDS`) set away
+    from its default where neither cfg.policy nor cfg.critic is that parametrisation: it would
+    do nothing (e.g. hidden=(3,) with policy='linear')."""
+    used = {cfg.policy, cfg.critic}
+    defaults = {f.name: f.default for f in dataclasses.fields(cfg)}
+    for name, module in REGISTRY.items():
+        if name in used:
+            continue
+        for field in getattr(module, "FIELDS", ()):
+            value, default = getattr(cfg, field), defaults[field]
+            if not isinstance(value, jax.core.Tracer) and not same_value(value, default):
+                raise ValueError(f"{field}={value!r} applies to policy or critic {name!r} only "
+                                 f"(here policy={cfg.policy!r}, critic={cfg.critic!r}); leave "
+                                 f"it at {default!r}")
+
+
 def make(name: str, cfg, obs_dim: int, out_dim: int, low=None, high=None) -> Parametrisation:
     return _module(name).make(cfg, obs_dim, out_dim, low, high)
 
@@ -65,4 +91,4 @@ def num_params(name: str, cfg, obs_dim: int, out_dim: int) -> int:
 
 
 __all__ = ["REGISTRY", "ACTIVATIONS", "MAX_RBF_FEATURES", "Parametrisation", "names", "make",
-           "check", "num_params"]
+           "check", "check_fields", "num_params"]

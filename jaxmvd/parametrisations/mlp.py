@@ -13,6 +13,9 @@ import jax.numpy as jnp
 
 from jaxmvd.parametrisations.base import Parametrisation
 
+# The Config fields it reads (`jaxmvd.parametrisations.check_fields`).
+FIELDS = ("hidden", "activation")
+
 _ACT = {"tanh": jnp.tanh, "relu": jax.nn.relu}
 ACTIVATIONS = tuple(_ACT)
 

@@ -10,6 +10,9 @@ import jax.numpy as jnp
 from jaxmvd.features import RBF
 from jaxmvd.parametrisations.base import Parametrisation
 
+# The Config fields it reads (`jaxmvd.parametrisations.check_fields`).
+FIELDS = ("rbf_per_dim", "rbf_width")
+
 
 def num_params(cfg, obs_dim: int, out_dim: int) -> int:
     return cfg.rbf_per_dim ** obs_dim * out_dim
