@@ -106,8 +106,27 @@ class Result:
                 for s, r in zip(seeds, repeats)]
 
     def summary(self, last: int = 100) -> dict:
-        """Table 2's figure: the mean return of the last `last` epochs, +- 95% CI over seeds."""
+        """Table 2's figure: the mean return of the last `last` epochs, +- 95% CI over seeds,
+        and the medians of the probes over the epochs of the runs kept. A median that is NaN
+        because every value is (no run kept, or a ratio 0/0 at every epoch: e.g. MVD's probe
+        draws are all 0 at zero weights, so its SNR and cosines are NaN) is NaN without a
+        warning, and `notes` (present only then) says why."""
         ok = self.diverged_epoch < 0
+        notes = []
+
+        def median(name):
+            """The median of `name` over the kept runs' epochs; NaN, noted, where none is finite."""
+            values = getattr(self, name)[ok]
+            if not ok.any():
+                notes.append(f"{name}_median is NaN: every run diverged")
+            elif np.isnan(values).all():
+                why = (" (a ratio 0/0: the estimates were all 0, e.g. MVD's at zero weights)"
+                       if name in ("grad_snr",) + TRUTH_FIELDS else "")
+                notes.append(f"{name}_median is NaN: {name} is NaN at every epoch of the runs "
+                             f"kept{why}")
+            else:
+                return float(np.nanmedian(values))
+            return math.nan
         window = self.returns[..., -min(last, self.returns.shape[-1]):].mean(axis=-1)
         units = per_unit(window[..., None], ok)[..., 0]
         mean, half = t_ci95(units)
@@ -126,13 +145,11 @@ class Result:
             cpu_seconds=self.timings["cpu_seconds"],
             cpu_seconds_per_epoch=self.timings["cpu_seconds"] / epochs,
             cpu_seconds_per_run_epoch=self.timings["cpu_seconds"] / (epochs * runs),
-            grad_variance_median=float(np.nanmedian(np.where(ok[..., None], self.grad_variance,
-                                                             np.nan))) if ok.any() else math.nan,
+            grad_variance_median=median("grad_variance"),
         )
         for name in ("grad_snr", "unbiased_grad_variance") + TRUTH_FIELDS:
             if getattr(self, name) is not None:
-                out[f"{name}_median"] = float(np.nanmedian(np.where(
-                    ok[..., None], getattr(self, name), np.nan))) if ok.any() else math.nan
+                out[f"{name}_median"] = median(name)
         if self.env_steps is not None:  # a2c: the training's env steps, branches included
             out.update(algorithm=cfg.algorithm, env_steps=int(self.env_steps[0, 0, -1]))
         if self.sigma_grad_variance is not None:  # sigma learned
@@ -140,8 +157,9 @@ class Result:
             last_sigma = last_sigma.mean(axis=-1) if last_sigma.ndim == 3 else last_sigma
             final = per_unit(last_sigma[..., None], ok)[..., 0]
             out["sigma_last_epoch_mean"], out["sigma_last_epoch_ci95"] = map(float, t_ci95(final))
-            out["sigma_grad_variance_median"] = float(np.nanmedian(np.where(
-                ok[..., None], self.sigma_grad_variance, np.nan))) if ok.any() else math.nan
+            out["sigma_grad_variance_median"] = median("sigma_grad_variance")
+        if notes:
+            out["notes"] = "; ".join(notes)
         return out
 
 
