@@ -39,7 +39,8 @@ def _fake(env="pendulum", estimator="mvd", *, seeds=3, repeats=2, epochs=60, ret
 
 @pytest.fixture
 def figure(monkeypatch):
-    """The figure a plots function saved (plots._save is made to keep it open)."""
+    """The figure a plots function saved (`save` is made to keep it open, where each drawing
+    module of jaxmvd.plots calls it)."""
     kept = {}
 
     def keep(fig, path):
@@ -47,7 +48,8 @@ def figure(monkeypatch):
         fig.canvas.draw()
         kept["fig"] = fig
 
-    monkeypatch.setattr(plots, "_save", keep)
+    for module in (plots, plots.curves, plots.variance, plots.sensitivity):
+        monkeypatch.setattr(module, "save", keep)
     yield kept
     if "fig" in kept:
         plots.plt.close(kept["fig"])
@@ -120,7 +122,7 @@ def test_returns_band_wider_than_the_axis_is_cut_and_marked(figure):
 
 
 def test_sensitivity_bars_stay_inside_the_axis(figure):
-    from jaxmvd.sweeps import _assemble
+    from jaxmvd.sweeps import assemble
     lrs = (3e-5, 1e-4, 3e-4, 1e-3)
     results = {}
     for i, lr in enumerate(lrs):
@@ -129,7 +131,7 @@ def test_sensitivity_bars_stay_inside_the_axis(figure):
             r.returns[0] += 3000.0
         results[(0, i)] = r
     cfg = results[(0, 0)].config
-    grid = _assemble(cfg, {"estimator": ("sf",), "actor_lr": lrs}, (1, 4), results,
+    grid = assemble(cfg, {"estimator": ("sf",), "actor_lr": lrs}, (1, 4), results,
                      dict(compile_seconds=0, run_seconds=0, cpu_seconds=0))
     plots.plot_sensitivity(grid, "unused.png")
     ax = figure["fig"].axes[0]

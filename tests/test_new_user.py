@@ -72,7 +72,8 @@ def figure(monkeypatch):
         fig.canvas.draw()
         kept["fig"] = fig
 
-    monkeypatch.setattr(plots, "save", keep)
+    for module in (plots, plots.curves, plots.variance, plots.sensitivity):  # where it is called
+        monkeypatch.setattr(module, "save", keep)
     yield kept
     if "fig" in kept:
         plots.plt.close(kept["fig"])
