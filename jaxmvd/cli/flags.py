@@ -261,10 +261,12 @@ def add_common_flags(parser: argparse.ArgumentParser) -> None:
                         help="root PRNG seed; run (seed i, repeat j) uses "
                              "fold_in(fold_in(key, i), j) (default: 0)")
     parser.add_argument("--max-memory", type=parse_gib, default=None, metavar="GIB",
-                        help="the most the runs' float32 weights (actor and critic) of one "
-                             "computation may take, in GiB; --seeds x --repeats (x a sweep's "
-                             "points, which run in groups that fit) x the features "
-                             "(--rbf-per-dim ** observation dims) x 8 bytes (default: "
+                        help="the most the runs of one computation may hold, in GiB: "
+                             "--seeds x --repeats (x a sweep's points, which run in groups that "
+                             "fit) x what one run holds, its float32 weights (actor and critic; "
+                             "the features: --rbf-per-dim ** observation dims) and what its "
+                             "algorithm holds beside them (a2c: --num-envs x --rollout-length "
+                             "batches; the probes' draws) (default: "
                              f"{MAX_WEIGHT_BYTES / 2**30:g})")
     parser.add_argument("--chunk-epochs", type=parse_int, default=None, metavar="N",
                         help="epochs per jitted chunk, i.e. per progress update; results do not "
