@@ -58,9 +58,11 @@ class Config:
       max_grad_norm clips each step first (optax.clip_by_global_norm, in closed form for the
       rank-one updates); a learned log sigma steps with the actor's optimiser at sigma_lr.
     - The fields marked "a2c:" are algorithm "a2c"'s only (an "ac" config must leave them at
-      their defaults). The other toggles of variance reduction are the estimator (a baseline:
-      "sf" against "sf-nobaseline"; MVD's coupling: "mvd" against "mvd-uncoupled") and sigma's
-      schedule.
+      their defaults), as must a parametrisation's own fields where neither net uses it
+      (rbf_per_dim, rbf_width: "rbf"; hidden, activation: "mlp") and sigma_lr where sigma is not
+      learned: `validate` refuses a field that would do nothing, in one line. The other
+      toggles of variance reduction are the estimator (a baseline: "sf" against
+      "sf-nobaseline"; MVD's coupling: "mvd" against "mvd-uncoupled") and sigma's schedule.
     """
 
     env: str = field(default="pendulum", metadata={"static": True, "help": (
