@@ -6,8 +6,10 @@ on its own when it terminates or reaches the episode length L; every update:
 
     rollout: for t < T (rollout_length): a_t = mu(s_t) + sigma eps_t, one vmapped env.step of
       a_t and of the estimator's branch actions from the same s_t (for MVD, 2D of them: action
-      coordinate i replaced by mu_i + sigma_i W_i and by mu_i - sigma_i W'_i); a branch then runs
-      branch_horizon - 1 more steps under pi before it bootstraps
+      coordinate i replaced by mu_i + sigma_i W_i and by mu_i - sigma_i W'_i); with q_source
+      "rollout" a branch then runs H - 1 more steps under pi (H = branch_horizon; None: to the
+      episode's end), the + and - branch of a coordinate with the same policy noise (and the
+      env noise of the State they copy), and stops at its episode's end
     delta_t = r_t + gamma k_t V(s'_t) - V(s_t)       k_t = 0 at a termination (and at the time
                                                       limit unless bootstrap_on_truncation)
     A_t = delta_t + gamma lambda (1 - end_t) A_{t+1}  GAE(lambda), A_T = 0; end_t: the episode
@@ -22,8 +24,18 @@ on its own when it terminates or reaches the episode length L; every update:
         sf-nobaseline: the same with w_t = G_t
         mvd:           c_i (Q(s_t, a^{i+}) - Q(s_t, a^{i-})),  c_i = 1 / (sqrt(2 pi) sigma_i),
                        Q(s, a+-) = sum_{h<H} gamma^h r_h + gamma^H k V(s_H) along the branch
+                       (H = 1 unless q_source "rollout"; a branch that ends its episode at
+                       h < H: the rewards to there, gamma^{h+1} V(s_{h+1}) only at a time
+                       limit with bootstrap_on_truncation)
         mvd-uncoupled: W' drawn independently of W
         pathwise:      dQ/da at a_t, Q(s, a) = r(s, a) + gamma k V(s'(a)) through the env
+    q_source "rollout": SF's G_t is the GAE(1) return (the rewards to the rollout's end, then
+      gamma^n k V, the critic's bootstrap at the rollout's end only), MVD's Q(s, a+-) above;
+      the critic still learns GAE(lambda) targets. q_source "oracle" (the LQRs, linear policy,
+      episode length = the env's horizon T): the exact Q^pi_t and V^pi_t of the rollout's
+      theta and sigma (`envs.lqr.LQR.exact_q`, `exact_value`, t = the env's steps taken in its
+      episode, T - t left): SF's w_t = Q_t(s_t, a_t) - V_t(s_t) (sf-nobaseline: Q_t(s_t, a_t)),
+      MVD's Q_t(s_t, a+-), pathwise's dQ_t/da; no branch is stepped.
     normalize_advantage: SF's w -> (w - mean w) / std w over the batch; MVD's differences
       Q+ - Q- -> (Q+ - Q-) / std over the batch, per coordinate (no centring: the mean of the
       differences is the gradient itself)
@@ -35,8 +47,9 @@ epoch; `returns` is the mean return of the training episodes that ended in the e
 episodes continue across updates and epochs), `eval_returns` one episode of the mean action after
 the epoch. `Result.env_steps` counts every env step of training, the branches' included:
 E T (1 + K H) per update, K the branch actions per step (2D for MVD, 4D with a learned sigma; 1
-for pathwise's differentiated step), so that SF and MVD compare at equal simulation budgets
-(`epochs_for_budget`). The variance probe is the general path's (`shared.probe`: one-step
+for pathwise's differentiated step; 0 for the oracle), H `horizon` (branch_horizon None: L, the
+loop's length; the steps after a branch's episode end are run and masked, and counted), so that
+SF and MVD compare at equal simulation budgets (`epochs_for_budget`). The variance probe is the general path's (`shared.probe`: one-step
 Q-hat, nothing updated) at each env's state at the epoch's start, averaged over the E states.
 On an env with an exact gradient (the LQRs, linear policy, episode length = horizon)
 `grad_cosine` is the cosine of the epoch's first update direction (the actor's batch-mean ascent
@@ -44,7 +57,7 @@ direction before the optimiser, at the epoch's starting theta and sigma) with th
 """
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Optional
 
 import jax
 import jax.numpy as jnp
@@ -64,6 +77,8 @@ from jaxmvd.spec import episode_length
 RESET_STREAM = 2**32 - 2
 # The std of a batch below this is taken as this (normalisation of a constant batch).
 NORM_EPS = 1e-8
+# branch_horizon None (to the episode's end) is refused above this episode length.
+MAX_BRANCH_STEPS = 1000
 
 
 def updates_per_epoch(cfg, length: int) -> int:
@@ -73,7 +88,10 @@ def updates_per_epoch(cfg, length: int) -> int:
 
 def branch_actions_per_step(cfg, action_dim: int) -> int:
     """K: the env steps an estimator adds to each executed step's first one (branches, or
-    pathwise's differentiated step)."""
+    pathwise's differentiated step); 0 with q_source 'oracle', whose Q is computed, not
+    simulated."""
+    if cfg.q_source == "oracle":
+        return 0
     e = est.get(cfg.estimator)
     k = 2 * action_dim if e.has_branches else 0
     if e.has_branches and learns_sigma(cfg):
@@ -81,19 +99,29 @@ def branch_actions_per_step(cfg, action_dim: int) -> int:
     return k + (1 if e.pathwise else 0)
 
 
-def horizon(cfg) -> int:
-    """The steps of each MVD branch: q_source 'rollout''s branch_horizon, else 1 (r + gamma V)."""
-    return cfg.branch_horizon if cfg.q_source == "rollout" else 1
+def horizon(cfg, length: Optional[int] = None) -> int:
+    """H, the env steps each branch runs, its first included: 1 (r + gamma V) unless q_source
+    is 'rollout', then branch_horizon, at most the episode length L (a branch stops at its
+    episode's end; the loop still runs H - 1 steps after the first, counted as run), and L for
+    branch_horizon None (to the episode's end from any step)."""
+    if cfg.q_source != "rollout":
+        return 1
+    if length is None:
+        if cfg.branch_horizon is None:
+            raise ValueError("branch_horizon=None runs to the episode's end: horizon(cfg, "
+                             "length) needs the episode length")
+        return cfg.branch_horizon
+    return int(length) if cfg.branch_horizon is None else min(cfg.branch_horizon, int(length))
 
 
-def env_steps_per_update(cfg, action_dim: int) -> int:
+def env_steps_per_update(cfg, action_dim: int, length: Optional[int] = None) -> int:
     """E T (1 + K H): the env steps of one rollout, branch steps included."""
     k = branch_actions_per_step(cfg, action_dim)
-    return cfg.num_envs * cfg.rollout_length * (1 + k * horizon(cfg))
+    return cfg.num_envs * cfg.rollout_length * (1 + k * horizon(cfg, length))
 
 
 def env_steps_per_epoch(cfg, action_dim: int, length: int) -> int:
-    return updates_per_epoch(cfg, length) * env_steps_per_update(cfg, action_dim)
+    return updates_per_epoch(cfg, length) * env_steps_per_update(cfg, action_dim, length)
 
 
 def epochs_for_budget(cfg, env, env_steps: int) -> int:
@@ -101,6 +129,32 @@ def epochs_for_budget(cfg, env, env_steps: int) -> int:
     1: the matched-budget epochs of cfg's estimator on env."""
     per_epoch = env_steps_per_epoch(cfg, int(env.action_size), episode_length(env, cfg))
     return max(1, int(env_steps) // per_epoch)
+
+
+def check_oracle(cfg, base, length) -> None:
+    """One-line ValueError unless q_source 'oracle' can run on the (unwrapped) env `base`: it
+    has `exact_q` and `exact_value` (envs.lqr.LQR) and the episode is its whole horizon (the
+    exact Q counts the time left to it)."""
+    if not (callable(getattr(base, "exact_q", None))
+            and callable(getattr(base, "exact_value", None))):
+        raise ValueError(f"q_source='oracle' needs an env with exact Q-values (the LQRs, e.g. "
+                         f"'lqr-1d', 'lqr-4x2'); env={cfg.env!r} has none: use 'critic' or "
+                         "'rollout'")
+    horizon_steps = getattr(base, "max_episode_steps", None)
+    if length != horizon_steps:
+        raise ValueError(f"q_source='oracle' needs the episode to be the env's horizon: "
+                         f"episode_length={length}, {cfg.env!r} has T={horizon_steps}; use "
+                         f"episode_length=None")
+
+
+def oracle_values(base, cfg, theta, sigma):
+    """(q, v): q(t, x, a) = Q^pi_t(x, a) and v(t, x) = V^pi_t(x), the exact values
+    (`envs.lqr.LQR.exact_q`, `exact_value`) of the linear policy theta = {w = K', b} at sigma,
+    t the steps taken in the episode (T - t left)."""
+    K, b = theta["w"].T, theta["b"]
+    q = lambda t, x, a: base.exact_q(K, b, sigma, cfg.gamma, t, x, a)  # noqa: E731
+    v = lambda t, x: base.exact_value(K, b, sigma, cfg.gamma, t, x)  # noqa: E731
+    return q, v
 
 
 def _normalised(x, on):
@@ -152,18 +206,34 @@ class A2C(Runner):
         if cfg.mvd_branch_state != "current":
             raise ValueError(f"mvd_branch_state={cfg.mvd_branch_state!r} is algorithm 'ac''s; "
                              "algorithm='a2c' branches from s_t: use 'current'")
-        if cfg.q_source == "oracle":
-            raise ValueError("q_source='oracle' is not implemented for algorithm='a2c' yet; "
-                             "use 'critic' or 'rollout'")
-        if cfg.q_source == "rollout" and cfg.branch_horizon is None:
-            raise ValueError("q_source='rollout' with algorithm='a2c' needs a branch_horizon "
-                             "(an integer >= 1) for now")
+        if cfg.q_source == "oracle" and cfg.policy != "linear":
+            raise ValueError(f"q_source='oracle' needs policy='linear' (the exact Q is the "
+                             f"linear Gaussian policy's); policy={cfg.policy!r}: use 'linear', "
+                             "or q_source 'critic' or 'rollout'")
+        if cfg.q_source == "rollout" and est.get(cfg.estimator).pathwise:
+            raise ValueError(f"q_source='rollout' with estimator={cfg.estimator!r} is not built "
+                             "for algorithm='a2c' (its dQ/da is one step through the env); use "
+                             "q_source 'critic' or 'oracle'")
+        if cfg.critic_time:
+            raise ValueError("critic_time=True is not built for algorithm='a2c' yet (the "
+                             "critic's input, initialisation and probe are algorithms/shared.py's, "
+                             "shared with 'ac'); leave it False")
 
     def __init__(self, cfg, env, spec):
         super().__init__(cfg, env, spec)
         self.obs_dim, self.action_dim = shared.dims(env)
         self.truth = shared.has_exact_gradient(cfg, env, self.length)
         self.updates = updates_per_epoch(cfg, self.length)
+        self.base = getattr(env, "unwrapped", env)
+        if cfg.q_source == "oracle":
+            check_oracle(cfg, self.base, self.length)
+        if cfg.q_source == "rollout" and cfg.branch_horizon is None and est.get(
+                cfg.estimator).has_branches and self.length > MAX_BRANCH_STEPS:
+            raise ValueError(
+                f"branch_horizon=None runs every branch to the episode's end, up to "
+                f"{self.length - 1} steps after its first (E T (1 + K L) env steps per update); "
+                f"above an episode length of {MAX_BRANCH_STEPS} give a branch_horizon, e.g. "
+                f"branch_horizon=50")
 
     def env_steps_per_epoch(self, cfg) -> int:
         return env_steps_per_epoch(cfg, self.action_dim, self.length)
@@ -193,26 +263,50 @@ class A2C(Runner):
 
     # --- the rollout --------------------------------------------------------------------------
     def branch_rollout(self, cfg, actor, theta, sigma, first, t_env, key):
-        """From the branches' first steps `first` (a State of (K,) leaves), H - 1 more steps under
-        pi; returns (sum_h gamma^h r_h, gamma^H k, the last observations), each per branch."""
+        """From the branches' first steps `first` (a State of (K,) leaves; t_env the step's time)
+        H - 1 more steps under pi; returns, per branch, (sum_h gamma^h r_h, the bootstrap's
+        coefficient, the observation it bootstraps from).
+
+        A branch stops at its episode's end: at a termination (no bootstrap), at the time limit
+        (V there where bootstrap_on_truncation, as the critic's targets), else after H steps
+        (gamma^H V(s_H)); the loop's steps after a stop are run and masked out. Common random
+        numbers: the + and - branch of a coordinate (branches j and j + D of each 2D block)
+        take the same policy noise at every step, and step the same env noise (it is in the
+        State they copy)."""
         keep = self.continuation(cfg, first.done, t_env)
-        ret, disc, state = first.reward, cfg.gamma * keep, first
-        alive = 1.0 - first.done
-        for h in range(1, horizon(cfg)):  # static and short (1 by default: no loop)
-            k = jax.random.fold_in(key, h)
+        h_max = horizon(cfg, self.length)
+        if h_max == 1:
+            return first.reward, cfg.gamma * keep, first.obs
+        k, d = first.reward.shape[0], self.action_dim
+        last = self.length - 1
+
+        def one(c, h):
+            state, ret, boot, obs, live, g = c
+            z = est.normal_noise(jax.random.fold_in(key, h), (k // (2 * d), d, d))
+            z = jnp.concatenate([z, z], axis=1).reshape(k, d)   # pair (+i, -i): one draw
             mu = jax.vmap(actor.apply, in_axes=(None, 0))(theta, state.obs)
-            a = est.gaussian_action(mu, sigma, est.normal_noise(k, mu.shape))
-            state = jax.vmap(self.env.step)(state, a)
-            ret = ret + alive * disc * state.reward
-            keep = self.continuation(cfg, state.done, t_env + h)
-            alive = alive * (1.0 - state.done)
-            disc = disc * cfg.gamma * keep
-        return ret, disc, state.obs
+            state = jax.vmap(self.env.step)(state, est.gaussian_action(mu, sigma, z))
+            g = g * cfg.gamma
+            ret = ret + live * g * state.reward
+            t = t_env + h
+            boot = jnp.where(live > 0, g * cfg.gamma * self.continuation(cfg, state.done, t),
+                             boot)
+            obs = jnp.where(live[:, None] > 0, state.obs, obs)
+            live = live * (1.0 - state.done) * (t < last)
+            return (state, ret, boot, obs, live, g), None
+
+        live = (1.0 - first.done) * (t_env < last)
+        init = (first, first.reward, cfg.gamma * keep, first.obs, live,
+                jnp.ones((), jnp.float32))
+        (_, ret, boot, obs, _, _), _ = jax.lax.scan(one, init, jnp.arange(1, h_max))
+        return ret, boot, obs
 
     def env_step(self, cfg, nets, theta, eta, sigma, state, t_env, key):
-        """One env's step: a_t ~ pi(s_t) and the estimator's branch actions, all from s_t."""
+        """One env's step: a_t ~ pi(s_t) and the estimator's branch actions, all from s_t (with
+        q_source 'oracle' only a_t is stepped: the branches' Q is exact)."""
         actor, critic = nets
         e = est.get(cfg.estimator)
+        oracle = cfg.q_source == "oracle"
         shape = (self.action_dim,)
         k_act, k_mvd, k_std, k_branch = jax.random.split(key, 4)
         mu = actor.apply(theta, state.obs)
@@ -220,18 +314,23 @@ class A2C(Runner):
         noise = e.mean.noise(k_mvd, shape) if e.mean.noise else None
         std_noise = e.std.noise(k_std, shape) if (learns_sigma(cfg) and e.std.noise) else None
         a, actions, _ = e.step_actions(mu, sigma, eps, noise, std_noise)
-        nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions)
+        nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions[:1] if oracle
+                                                         else actions)
         out = dict(obs=state.obs, a=a, reward=nxt.reward[0], done=nxt.done[0],
                    next_obs=nxt.obs[0], trunc=(t_env >= self.length - 1).astype(jnp.float32))
         if noise is not None:
             out["noise"] = noise
         if std_noise is not None:
             out["std_noise"] = std_noise
-        if actions.shape[0] > 1:  # the branches' first steps, then H - 1 more each
+        if oracle:
+            out["t"] = t_env
+            if actions.shape[0] > 1:
+                out["branch_actions"] = actions[1:]
+        elif actions.shape[0] > 1:  # the branches' first steps, then H - 1 more each
             first = jax.tree.map(lambda x: x[1:], nxt)
             out["branch_ret"], out["branch_disc"], out["branch_obs"] = self.branch_rollout(
                 cfg, actor, theta, sigma, first, t_env, k_branch)
-        if e.pathwise:
+        if e.pathwise and not oracle:
             value = shared.value_fn(critic, eta)
             out["dq_da"] = jax.grad(shared.q_fn(self, cfg, value, state, t_env))(a)
         return jax.tree.map(lambda x: x[0], nxt), out
@@ -296,9 +395,20 @@ class A2C(Runner):
         # Actor: the estimator's per-sample signal, its batch mean pulled back through mu.
         mu, mu_vjp = jax.vjp(lambda p: jax.vmap(actor.apply, in_axes=(None, 0))(p, obs), theta)
         a = flat(batch["a"])
-        weight = _normalised(target - (v if e.uses_baseline else 0.0),
+        q_a, baseline = target, v             # critic: G_t (GAE(lambda)) and V(s_t)
+        dq_da = flat(batch["dq_da"]) if "dq_da" in batch else None
+        if cfg.q_source == "rollout":         # the return to the rollout's end: GAE(1)
+            q_a = jax.lax.stop_gradient(flat(gae(delta, ends, cfg.gamma, 1.0)) + v)
+        elif cfg.q_source == "oracle":        # the exact Q^pi_t and V^pi_t of this theta
+            q_exact, v_exact = oracle_values(self.base, cfg, theta, sigma)
+            x, t = obs, flat(batch["t"])
+            q_a, baseline = q_exact(t, x, a), v_exact(t, x)
+            if "branch_actions" in batch:
+                q_branch = q_exact(t[:, None], x[:, None], flat(batch["branch_actions"]))
+            if e.pathwise:
+                dq_da = jax.vmap(jax.grad(lambda aa, tt, xx: q_exact(tt, xx, aa)))(a, t, x)
+        weight = _normalised(q_a - (baseline if e.uses_baseline else 0.0),
                              cfg.normalize_advantage)                          # A_t, or G_t
-        dq_da = flat(batch["dq_da"]) if e.pathwise else None
 
         def signals(part, q_pairs, noise):
             if q_pairs is not None:  # MVD: each coordinate's Q+ - Q- scaled by its batch std
@@ -374,4 +484,5 @@ class A2C(Runner):
 
 
 __all__ = ["A2C", "Carry", "Envs", "gae", "updates_per_epoch", "branch_actions_per_step",
-           "env_steps_per_update", "env_steps_per_epoch", "epochs_for_budget"]
+           "horizon", "env_steps_per_update", "env_steps_per_epoch", "epochs_for_budget",
+           "check_oracle", "oracle_values", "MAX_BRANCH_STEPS"]

@@ -1,0 +1,140 @@
+"""algorithm="a2c" with q_source "rollout" and "oracle" (jaxmvd/algorithms/a2c.py): the first
+update's direction against the LQR's exact gradient, common random numbers in the branches,
+branches stopping at the episode's end, the env-step count, and the one-line refusals."""
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from jaxmvd import Config, algorithms, train
+from jaxmvd.algorithms import a2c, shared
+from envs.lqr import LQR
+
+
+def lqr_cfg(estimator, q_source, **changes):
+    base = dict(policy="linear", critic="mlp", hidden=(16,), num_seeds=4, epochs=1,
+                actor_lr=1e-2, bootstrap_on_truncation=False, q_source=q_source)
+    base.update(changes)
+    return Config.a2c("lqr-1d", estimator, **base)
+
+
+@pytest.mark.parametrize("estimator, q_source, changes", [
+    ("sf", "rollout", {}),
+    ("mvd", "rollout", dict(branch_horizon=None)),
+    ("sf", "oracle", {}),
+    ("mvd", "oracle", {}),
+])
+def test_first_update_points_along_the_exact_gradient(estimator, q_source, changes):
+    """With Q from returns or the exact Q, the epoch's first update direction (a batch of
+    E T = 128 samples) is close to dJ/d(K, b) itself, which a time-blind learned critic at its
+    initialisation is not (issue 25)."""
+    res = train(lqr_cfg(estimator, q_source, **changes), jax.random.key(1))
+    assert np.mean(res.grad_cosine) > 0.9, res.grad_cosine
+
+
+def branch_values(cfg, env, t_env, key=0):
+    """One env_step of cfg's runner on env at its reset state with step count t_env: the
+    executed action, the branch actions' first rewards, and branch_ret / branch_disc."""
+    runner = algorithms.make_runner(cfg, env)
+    nets = shared.nets(runner, cfg)
+    k_init, k_reset, k_step = jax.random.split(jax.random.key(key), 3)
+    theta = nets[0].init(k_init)
+    theta = dict(w=theta["w"] + 0.3, b=theta["b"] + 0.1)   # actions that depend on x
+    eta = nets[1].init(k_init)
+    sigma = jnp.full((runner.action_dim,), 0.5)
+    state = env.reset(k_reset)
+    _, out = runner.env_step(cfg, nets, theta, eta, sigma, state, jnp.int32(t_env), k_step)
+    return out
+
+
+@pytest.mark.parametrize("schedule", ["std", "learn"])
+def test_plus_and_minus_branches_share_their_random_numbers(schedule):
+    """With B = 0 the action does not move the state: with the same policy noise and the same
+    process noise after the branch, a coordinate's + and - branches see the same states and
+    actions from their second step on, so Q+ - Q- of a 4-step branch is that of its first step
+    (horizon 1, the same first actions) exactly; independent noise per branch would leave three
+    steps of noise in it."""
+    env = LQR(A=0.9 * np.eye(2), B=np.zeros((2, 2)), Q=np.eye(2), R=np.diag([1.0, 2.0]),
+              S0=np.eye(2), max_episode_steps=10, noise_cov=0.1 * np.eye(2))
+    cfg = Config.a2c("lqr-4x2", "mvd", policy="linear", critic="linear", q_source="rollout",
+                     branch_horizon=4, sigma_schedule=schedule)
+    long, one = (branch_values(c, env, 0) for c in (cfg, cfg.replace(branch_horizon=1)))
+    pairs = lambda x: np.asarray(x).reshape((-1, 2, 2) + np.shape(x)[1:])  # noqa: E731
+    ret, ret_one = pairs(long["branch_ret"]), pairs(one["branch_ret"])    # (blocks, +/-, i)
+    assert ret.shape[0] == (2 if schedule == "learn" else 1)
+    chex.assert_trees_all_close(ret[:, 0] - ret[:, 1], ret_one[:, 0] - ret_one[:, 1],
+                                atol=1e-4)
+    assert np.all(np.abs(ret - ret_one) > 1e-2)        # the later steps did add rewards
+    obs = pairs(long["branch_obs"])                     # and both bootstrap from one state
+    chex.assert_trees_all_close(obs[:, 0], obs[:, 1], atol=1e-6)
+
+
+def test_a_branch_stops_at_the_time_limit():
+    """From a step one before the time limit a branch of horizon 4 runs one step after its
+    first, as a branch of horizon 2 from the episode's start does (same noise), and does not
+    bootstrap without bootstrap_on_truncation (the horizon-2 branch bootstraps gamma^2 V)."""
+    env = envs.make("lqr-1d")
+    cfg = Config.a2c("lqr-1d", "mvd", policy="linear", critic="linear", q_source="rollout",
+                     branch_horizon=4, bootstrap_on_truncation=False, gamma=0.9)
+    late = branch_values(cfg, env, 18)
+    early = branch_values(cfg.replace(branch_horizon=2), env, 0)
+    chex.assert_trees_all_close(late["branch_ret"], early["branch_ret"], rtol=1e-6)
+    chex.assert_trees_all_equal(np.asarray(late["branch_disc"]), np.zeros(2, np.float32))
+    chex.assert_trees_all_close(early["branch_disc"], np.full(2, 0.81, np.float32), rtol=1e-6)
+    # with bootstrap_on_truncation the late branch bootstraps from the time limit's state
+    boot = branch_values(cfg.replace(bootstrap_on_truncation=True), env, 18)
+    chex.assert_trees_all_close(boot["branch_disc"], np.full(2, 0.81, np.float32), rtol=1e-6)
+    chex.assert_trees_all_close(boot["branch_obs"], early["branch_obs"], rtol=1e-6)
+
+
+def test_mvd_rollout_of_horizon_one_is_the_critic():
+    """branch_horizon=1 is r + gamma V(s'): the same training as q_source 'critic'."""
+    cfg = Config.a2c("lqr-1d", "mvd", policy="linear", critic="linear", num_seeds=2, epochs=2)
+    a = train(cfg, jax.random.key(0))
+    b = train(cfg.replace(q_source="rollout", branch_horizon=1), jax.random.key(0))
+    chex.assert_trees_all_equal(a.returns, b.returns)
+
+
+def test_env_steps_count_the_branch_steps_as_run():
+    base = Config.a2c("lqr-4x2", "mvd", policy="linear", num_envs=4, rollout_length=5)
+    per = 4 * 5 * updates(base)                                 # E T per update x updates
+    count = lambda cfg: a2c.env_steps_per_epoch(cfg, 2, 30)    # noqa: E731  (D = 2, L = 30)
+    assert count(base) == per * (1 + 4)                         # 2D branches, one step each
+    assert count(base.replace(q_source="rollout", branch_horizon=3)) == per * (1 + 4 * 3)
+    assert count(base.replace(q_source="rollout")) == per * (1 + 4 * 30)        # None: L
+    assert count(base.replace(q_source="rollout", branch_horizon=99)) == per * (1 + 4 * 30)
+    assert count(base.replace(q_source="rollout", sigma_schedule="learn")) == per * (1 + 8 * 30)
+    assert count(base.replace(q_source="oracle")) == per                  # nothing simulated
+    assert count(base.replace(estimator="sf", q_source="rollout")) == per
+    assert a2c.horizon(base.replace(q_source="rollout", branch_horizon=3)) == 3
+    with pytest.raises(ValueError, match="needs the episode length"):
+        a2c.horizon(base.replace(q_source="rollout"))
+    # the Result counts the same, and the branch loop runs that many steps
+    cfg = lqr_cfg("mvd", "rollout", num_seeds=1, epochs=1, num_envs=2, rollout_length=4)
+    res = train(cfg, jax.random.key(0))
+    assert res.env_steps[0, 0, 0] == a2c.env_steps_per_epoch(cfg, 1, 20) == 5 * 2 * 4 * (1 + 40)
+
+
+def updates(cfg):
+    return a2c.updates_per_epoch(cfg, 30)
+
+
+@pytest.mark.parametrize("changes, message", [
+    (dict(env="pendulum", q_source="oracle"), "q_source='oracle' needs an env with exact "
+     "Q-values"),
+    (dict(q_source="oracle", policy="mlp"), "q_source='oracle' needs policy='linear'"),
+    (dict(q_source="oracle", episode_length=10), "q_source='oracle' needs the episode to be "
+     "the env's horizon: episode_length=10"),
+    (dict(q_source="rollout", estimator="pathwise"), "q_source='rollout' with "
+     "estimator='pathwise' is not built"),
+    (dict(critic_time=True), "critic_time=True is not built for algorithm='a2c'"),
+    (dict(env="pendulum", q_source="rollout", episode_length=1001), "branch_horizon=None runs "
+     "every branch to the episode's end, up to 1000 steps"),
+])
+def test_values_that_do_not_apply_are_one_line_errors(changes, message):
+    cfg = Config.a2c("lqr-1d", "mvd", policy="linear").replace(**changes)
+    with pytest.raises(ValueError) as info:
+        train(cfg, jax.random.key(0))
+    assert message in str(info.value) and "\n" not in str(info.value)
