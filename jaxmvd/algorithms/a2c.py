@@ -49,8 +49,9 @@ the epoch. `Result.env_steps` counts every env step of training, the branches' i
 E T (1 + K H) per update, K the branch actions per step (2D for MVD, 4D with a learned sigma; 1
 for pathwise's differentiated step; 0 for the oracle), H `horizon` (branch_horizon None: L, the
 loop's length; the steps after a branch's episode end are run and masked, and counted), so that
-SF and MVD compare at equal simulation budgets (`epochs_for_budget`). The variance probe is the general path's (`shared.probe`: one-step
-Q-hat, nothing updated) at each env's state at the epoch's start, averaged over the E states.
+SF and MVD compare at equal simulation budgets (`epochs_for_budget`). The variance probe is the
+general path's (`shared.probe`: one-step Q-hat with the critic whatever the q_source, nothing
+updated) at each env's state at the epoch's start, averaged over the E states.
 On an env with an exact gradient (the LQRs, linear policy, episode length = horizon)
 `grad_cosine` is the cosine of the epoch's first update direction (the actor's batch-mean ascent
 direction before the optimiser, at the epoch's starting theta and sigma) with the true gradient.
