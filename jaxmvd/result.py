@@ -27,7 +27,8 @@ def within_bound(*arrays):
 
 # the gradient-truth diagnostics' Result fields (None where the env has no exact gradient)
 TRUTH_FIELDS = ("grad_cosine", "grad_rel_error", "probe_cosine", "probe_rel_error",
-                "grad_snr_norm")
+                "grad_snr_norm", "probe_noise_floor", "probe_bias", "grad_snr_unbiased",
+                "true_return", "true_return_sigma", "critic_value_error")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,8 +59,19 @@ class Result:
     LQRs; None elsewhere; `jaxmvd.algorithms.general_ac`): per epoch, grad_cosine and grad_rel_error of the
     training episode's summed actor ascent direction against the true (dJ/dK, dJ/db) at the
     epoch's starting parameters and sigma; probe_cosine and probe_rel_error of the mean of
-    grad_variance_samples whole-episode directions with nothing updated, grad_snr_norm their
-    ||mean|| / sqrt(tr Cov). With algorithm "a2c" only grad_cosine is given: the cosine of the
+    `cfg.truth_samples` (None: 100) whole-episode estimates with nothing updated (under
+    q_source "rollout" and "oracle" sum_t gamma^t of the steps' directions, an unbiased estimate
+    of g* where Q is; under "critic" their plain sum); probe_bias = ||mean - g*|| / ||g*|| and
+    probe_noise_floor = sqrt(tr Cov / N) / ||g*||, the relative error an unbiased estimator with
+    the draws' covariance would show (a bias within about 3 noise floors is no bias shown);
+    grad_snr_norm = ||mean|| / sqrt(tr Cov) over the N draws, which reads about 1/sqrt(N) for a
+    zero-mean estimator (the noise floor, not a signal); grad_snr_unbiased =
+    sqrt(max(0, ||mean||^2 - tr Cov / N) / tr Cov), a per-draw SNR that reads about 0 there
+    (`jaxmvd.diagnostics`); true_return the exact J (`env.exact_return`) of the epoch's starting
+    policy at sigma = 0, true_return_sigma at the epoch's sigma; critic_value_error (q_source
+    "critic" on an env with `exact_value`, else None) the relative RMS error
+    sqrt(sum (V - V^pi)^2 / sum (V^pi)^2) of the critic's V(s_t) against the exact V^pi_t(s_t)
+    over the probe's states. With algorithm "a2c" only grad_cosine is given: the cosine of the
     epoch's first update direction (`jaxmvd.algorithms.a2c`).
     env_steps: algorithm "a2c": the env steps of training up to the end of each epoch, branch
     steps included (seed, repeat, epoch; float64, exact); None for "ac".
@@ -87,6 +99,12 @@ class Result:
     probe_cosine: Optional[np.ndarray] = None
     probe_rel_error: Optional[np.ndarray] = None
     grad_snr_norm: Optional[np.ndarray] = None
+    probe_noise_floor: Optional[np.ndarray] = None
+    probe_bias: Optional[np.ndarray] = None
+    grad_snr_unbiased: Optional[np.ndarray] = None
+    true_return: Optional[np.ndarray] = None
+    true_return_sigma: Optional[np.ndarray] = None
+    critic_value_error: Optional[np.ndarray] = None
     env_steps: Optional[np.ndarray] = None
 
     @classmethod

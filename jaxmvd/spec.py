@@ -14,10 +14,14 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 
+from jaxmvd import estimators as est
 from jaxmvd import optim, parametrisations
 
 # The most the runs' float32 weights (and optimiser states) may take by default.
 MAX_WEIGHT_BYTES = 8 * 2**30
+# The most env steps per episode that q_source "rollout" with branch_horizon None may take
+# (2 D branches from each of the T steps, each to the episode's end: about 2 D T^2).
+MAX_ROLLOUT_STEPS = 2**22
 
 
 class EnvSpec(NamedTuple):
@@ -117,6 +121,7 @@ def _general_spec(env, cfg, max_weight_bytes: int = MAX_WEIGHT_BYTES) -> EnvSpec
     for what, name, out in (("policy", cfg.policy, action_dim), ("critic", cfg.critic, 1)):
         parametrisations.check(name, what, cfg, int(obs_dim), low, high)
     length = episode_length(env, cfg)
+    _check_q_source(cfg, base, action_dim, length)
     floats = _general_floats(cfg, env)
     size = 4 * floats * cfg.num_runs
     if size > max_weight_bytes:
@@ -125,6 +130,31 @@ def _general_spec(env, cfg, max_weight_bytes: int = MAX_WEIGHT_BYTES) -> EnvSpec
                          f"{cfg.num_runs} runs); at most max_weight_bytes="
                          f"{max_weight_bytes / 2**30:.3g} GiB")
     return EnvSpec(low, high, int(length))
+
+
+def _check_q_source(cfg, base, action_dim: int, length: int) -> None:
+    """The env-dependent checks of q_source: "oracle" needs the env's exact_q (and exact_value)
+    over its whole horizon; "rollout" to the episode's end within MAX_ROLLOUT_STEPS."""
+    name = getattr(base, "name", type(base).__name__)
+    if cfg.q_source == "oracle":
+        if not all(callable(getattr(base, f, None)) for f in ("exact_q", "exact_value")):
+            raise ValueError(f"q_source='oracle' needs an env with exact_q and exact_value (the "
+                             f"LQRs, e.g. lqr-1d, lqr-4x2); env {name} has none: use 'rollout' "
+                             "or 'critic'")
+        horizon = getattr(base, "max_episode_steps", None)
+        if length != horizon:
+            raise ValueError(f"q_source='oracle' needs episode_length = the env's horizon "
+                             f"{horizon} (its exact Q counts the steps left), got "
+                             f"episode_length={length}")
+    if (cfg.q_source == "rollout" and cfg.branch_horizon is None
+            and est.get(cfg.estimator).has_branches):
+        steps = 2 * action_dim * length * length
+        if steps > MAX_ROLLOUT_STEPS:
+            suggest = max(1, MAX_ROLLOUT_STEPS // (2 * action_dim * length))
+            raise ValueError(f"q_source='rollout' with branch_horizon=None takes about {steps} "
+                             f"env steps per episode (2 x {action_dim} actions x {length}^2 "
+                             f"steps), more than {MAX_ROLLOUT_STEPS}: set a branch_horizon, "
+                             f"e.g. {suggest}")
 
 
 def _general_floats(cfg, env) -> int:
@@ -144,5 +174,5 @@ def weight_bytes(cfg, env) -> int:
     return 2 * 4 * cfg.rbf_per_dim ** len(np.asarray(base.observation_low)) * cfg.num_runs
 
 
-__all__ = ["EnvSpec", "MAX_WEIGHT_BYTES", "WeightMemoryError", "env_spec", "episode_length",
+__all__ = ["EnvSpec", "MAX_WEIGHT_BYTES", "MAX_ROLLOUT_STEPS", "WeightMemoryError", "env_spec", "episode_length",
            "uses_fast_path", "weight_bytes"]

@@ -21,6 +21,8 @@ from jaxmvd.schedule import learns_sigma
 
 # The parameters' initial key is fold_in(run key, INIT_STREAM), a stream no epoch uses.
 INIT_STREAM = 2**32 - 1
+# A variance-probe draw's Q function takes its own random numbers from fold_in(key, Q_DRAW_STREAM).
+Q_DRAW_STREAM = 2**31 - 2
 
 
 class Params(NamedTuple):
@@ -49,10 +51,25 @@ def has_exact_gradient(cfg, env, length) -> bool:
 
 
 def nets(run, cfg) -> tuple:
-    """(actor, critic): the policy's mean (D outputs) and the critic (1 output)."""
+    """(actor, critic): the policy's mean (D outputs) and the critic (1 output; its input is
+    the observation, with the time left appended under critic_time: `critic_input`)."""
     make = parametrisations.make
     return (make(cfg.policy, cfg, run.obs_dim, run.action_dim, run.low, run.high),
-            make(cfg.critic, cfg, run.obs_dim, 1, run.low, run.high))
+            make(cfg.critic, cfg, run.obs_dim + int(cfg.critic_time), 1, run.low, run.high))
+
+
+def critic_input(cfg, obs, t, length):
+    """The critic's input at step t (t steps taken of `length`): the observation, with
+    (length - t) / length appended under critic_time (1 at the start, 0 at the time limit)."""
+    if not cfg.critic_time:
+        return obs
+    left = (length - jnp.asarray(t, jnp.float32)) / length
+    return jnp.concatenate([obs, jnp.reshape(left, (1,)).astype(obs.dtype)])
+
+
+def timed_value_fn(run, cfg, critic, eta):
+    """(obs, t) -> V(s) at step t (`critic_input`; t is ignored without critic_time)."""
+    return lambda obs, t: critic.apply(eta, critic_input(cfg, obs, t, run.length))[0]
 
 
 def optimisers(cfg) -> tuple:
@@ -111,16 +128,24 @@ def q_fn(run, cfg, value, state, t):
     return q
 
 
-def probe(run, cfg, nets, theta, eta, state, sigma, key, origin=None):
+def probe(run, cfg, nets, theta, eta, state, sigma, key, origin=None, v=None, q_draw=None):
     """Per action coordinate, the variance (ddof=1) of grad_variance_samples estimates of
-    dJ/dmu at `state` (and of dJ/dsigma when sigma is learned), nothing updated."""
+    dJ/dmu at `state` (and of dJ/dsigma when sigma is learned), nothing updated.
+
+    v: the baseline (default the critic's V(s) of the observation); q_draw: key -> the
+    function a -> Q(s, a) of one draw (default the critic's one-step Q-hat, the same for every
+    draw; a rollout's Q takes its continuation's random numbers from the key)."""
     actor, critic = nets
-    mu, v = actor.apply(theta, state.obs), critic.apply(eta, state.obs)[0]
-    q = q_fn(run, cfg, value_fn(critic, eta), state if origin is None else origin, 0)
+    mu = actor.apply(theta, state.obs)
+    v = critic.apply(eta, state.obs)[0] if v is None else v
+    if q_draw is None:
+        q = q_fn(run, cfg, value_fn(critic, eta), state if origin is None else origin, 0)
+        q_draw = lambda k: q  # noqa: E731
     n = cfg.grad_variance_samples
     keys = jax.random.split(key, n)
-    draws = jax.vmap(lambda k: est.gaussian_mean_grad(cfg.estimator, q, mu, sigma, k,
-                                                      baseline=v))(keys)  # (n, D), unbiased
+    draws = jax.vmap(lambda k: est.gaussian_mean_grad(
+        cfg.estimator, q_draw(jax.random.fold_in(k, Q_DRAW_STREAM)), mu, sigma, k,
+        baseline=v))(keys)  # (n, D), unbiased
     mean_var = jnp.var(draws * actor_scale(cfg, sigma), axis=0, ddof=1)
     # as the fast path's: the unbiased estimates' variance (summed over the coordinates)
     # and their SNR, ||mean|| / sqrt(tr Cov) (= |mean| / std for one action)
@@ -129,9 +154,15 @@ def probe(run, cfg, nets, theta, eta, state, sigma, key, origin=None):
     if not learns_sigma(cfg):
         return mean_var, None, extra
     keys = jax.random.split(jax.random.fold_in(key, n), n)
-    draws = jax.vmap(lambda k: est.gaussian_std_grad(cfg.estimator, q, mu, sigma, k,
-                                                     baseline=v))(keys)
+    draws = jax.vmap(lambda k: est.gaussian_std_grad(
+        cfg.estimator, q_draw(jax.random.fold_in(k, Q_DRAW_STREAM)), mu, sigma, k,
+        baseline=v))(keys)
     return mean_var, jnp.var(draws, axis=0, ddof=1), extra
+
+
+def linear_gain(theta):
+    """(K, b) of the linear policy theta = {w = K', b}."""
+    return theta["w"].T, theta["b"]
 
 
 def true_gradient(run, cfg, theta, sigma):
@@ -154,6 +185,7 @@ def evaluate(run, actor, theta, key):
     return ret
 
 
-__all__ = ["Params", "INIT_STREAM", "dims", "has_exact_gradient", "nets", "optimisers",
+__all__ = ["Params", "INIT_STREAM", "Q_DRAW_STREAM", "dims", "critic_input", "timed_value_fn",
+           "has_exact_gradient", "nets", "optimisers",
            "feature_count", "flat_weights", "initial_params", "shape_action", "actor_scale",
-           "value_fn", "q_fn", "probe", "true_gradient", "evaluate"]
+           "value_fn", "q_fn", "probe", "linear_gain", "true_gradient", "evaluate"]
