@@ -10,7 +10,9 @@ from jaxmvd import Config, diagnostics, train
 from jaxmvd.algorithms.shared import has_exact_gradient
 from tests.point_mass import Env, State
 
-TRUTH = ("grad_cosine", "grad_rel_error", "probe_cosine", "probe_rel_error", "grad_snr_norm")
+TRUTH = ("grad_cosine", "grad_rel_error", "probe_cosine", "probe_rel_error", "grad_snr_norm",
+         "probe_noise_floor", "probe_bias", "grad_snr_unbiased", "true_return",
+         "true_return_sigma", "critic_value_error")
 
 
 class Target(Env):
@@ -46,14 +48,17 @@ class Target(Env):
 
 @pytest.mark.parametrize("kind", ["sf", "mvd"])
 def test_unbiased_directions_point_at_the_true_gradient(kind):
-    # nothing learns (lr 0): theta = 0 every epoch, truth (2D, 2c); 4000 probe draws an epoch
+    # nothing learns (lr 0): theta = 0 every epoch, truth (2D, 2c); 4000 truth draws an epoch
     cfg = Config(env="pendulum", estimator=kind, policy="linear", critic="linear", epochs=3,
                  num_seeds=2, num_repeats=1, actor_lr=0.0, critic_lr=0.0, sigma_init=1.0,
-                 sigma_final=1.0, grad_variance_samples=4000)
+                 sigma_final=1.0, truth_samples=4000)
     r = train(cfg, jax.random.key(0), env=Target())
     assert r.probe_cosine.shape == r.grad_snr_norm.shape == (2, 1, 3)
     assert np.all(r.probe_cosine > 0.95), r.probe_cosine      # the mean of 4000 draws
     assert np.all(r.probe_rel_error < 0.3), r.probe_rel_error
+    # unbiased (Q is the reward itself): the mean within 4 noise floors of the truth
+    assert np.all(r.probe_bias < 4 * r.probe_noise_floor), (r.probe_bias, r.probe_noise_floor)
+    assert r.true_return is None and r.critic_value_error is None   # no exact_return / value
     # one draw's SNR ||mean|| / sqrt(tr Cov): finite, positive; MVD's above SF's (below)
     assert np.all((r.grad_snr_norm > 0.05) & (r.grad_snr_norm < 20)), r.grad_snr_norm
     assert np.all(np.isfinite(r.grad_cosine)) and np.all(np.abs(r.grad_cosine) <= 1 + 1e-6)

@@ -434,9 +434,10 @@ class GeneralAC(Runner):
                    probe_noise_floor=diagnostics.noise_floor(draws, truth),
                    probe_bias=diagnostics.bias(draws, truth),
                    grad_snr_norm=diagnostics.snr_norm(draws),
-                   grad_snr_unbiased=diagnostics.snr_unbiased(draws),
-                   true_return=self.base.exact_return(K, b, jnp.zeros_like(sigma), cfg.gamma),
-                   true_return_sigma=self.base.exact_return(K, b, sigma, cfg.gamma))
+                   grad_snr_unbiased=diagnostics.snr_unbiased(draws))
+        if callable(getattr(self.base, "exact_return", None)):
+            out.update(true_return=self.base.exact_return(K, b, jnp.zeros_like(sigma), cfg.gamma),
+                       true_return_sigma=self.base.exact_return(K, b, sigma, cfg.gamma))
         if sq is not None:
             out["critic_value_error"] = jnp.sqrt(jnp.sum(sq[0]) / jnp.sum(sq[1]))
         return truth, out
