@@ -174,5 +174,6 @@ def weight_bytes(cfg, env) -> int:
     return 2 * 4 * cfg.rbf_per_dim ** len(np.asarray(base.observation_low)) * cfg.num_runs
 
 
-__all__ = ["EnvSpec", "MAX_WEIGHT_BYTES", "MAX_ROLLOUT_STEPS", "WeightMemoryError", "env_spec", "episode_length",
+__all__ = ["EnvSpec", "MAX_WEIGHT_BYTES", "MAX_ROLLOUT_STEPS", "WeightMemoryError", "env_spec",
+           "episode_length",
            "uses_fast_path", "weight_bytes"]

@@ -20,7 +20,8 @@ def truth_probe(cfg, env, params, sigma, key=jax.random.key(0)):
 
 def test_a_zero_mean_estimator_reads_no_signal():
     # Target at K = D, b = c: the true gradient is 0, so the draws are zero-mean noise;
-    # grad_snr_norm reads the noise floor 1/sqrt(N), grad_snr_unbiased about 0 (at K = 0: well above)
+    # grad_snr_norm reads the noise floor 1/sqrt(N), grad_snr_unbiased about 0 (well above it at
+    # K = 0)
     env, n = Target(), 1000
     cfg = Config(env="pendulum", estimator="mvd", policy="linear", critic="linear",
                  sigma_init=1.0, sigma_final=1.0, truth_samples=n)
@@ -42,7 +43,7 @@ def test_true_return_and_the_new_fields_every_epoch(tmp_path):
     r = train(cfg, jax.random.key(1))
     w = r.actor_weights[0, 0]                   # lr 0: the initial {w = K', b} all along
     K, b = w[:1].reshape(1, 1), w[1:]
-    assert set(r.config.to_dict()) and r.critic_value_error is None   # the critic is not asked
+    assert r.critic_value_error is None       # asked under q_source "critic" only
     for name in ("probe_noise_floor", "probe_bias", "grad_snr_unbiased", "true_return",
                  "true_return_sigma"):
         assert getattr(r, name).shape == (1, 2, 2), name

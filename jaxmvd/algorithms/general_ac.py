@@ -93,7 +93,8 @@ from jaxmvd.spec import uses_fast_path
 TRUTH_STREAM = 2**31 - 1
 # Draws of the truth probe per epoch where truth_samples is None.
 TRUTH_SAMPLES = 100
-# A rollout branch's continuation keys: fold_in(fold_in(fold_in(key, t), BRANCH_STREAM), coordinate).
+# A rollout branch's continuation keys: fold_in(fold_in(fold_in(key, t), BRANCH_STREAM), i),
+# i its action coordinate (the + and - branch of a coordinate share them).
 BRANCH_STREAM = 3
 
 
