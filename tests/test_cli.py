@@ -539,13 +539,16 @@ def test_compile_cache_flag_and_variable_turn_it_off(tmp_path):
             os.environ["XDG_CACHE_HOME"] = before
 
 
-def test_run_with_an_mlp_policy_and_adam_writes_the_folder(tmp_path):
+def test_run_with_an_mlp_policy_and_adam_writes_the_folder(tmp_path, capsys, monkeypatch):
+    from jaxmvd.run import main
+    monkeypatch.chdir(tmp_path)
     out = tmp_path / "out"
-    proc = cli("jaxmvd.run", "--env", "pendulum", "--estimator", "mvd", "--policy", "mlp",
-               "--hidden", "8,8", "--actor-optimizer", "adam", "--critic", "linear", *TINY,
-               "--epochs", 2, "--out", out, cwd=tmp_path, timeout=240)
-    assert proc.returncode == 0, proc.stderr
-    assert_no_traceback(proc.stderr)
+    code, _, err = _main_in_process(main, [
+        "--env", "pendulum", "--estimator", "mvd", "--policy", "mlp", "--hidden", "8,8",
+        "--actor-optimizer", "adam", "--critic", "linear", *TINY, "--epochs", 2,
+        "--episode-length", 50, "--no-compile-cache", "--out", out], capsys)
+    assert code == 0, err
+    assert_no_traceback(err)
     assert sorted(p.name for p in out.iterdir()) == [   # the general path's probe gives grad_snr
         "config.json", "grad_snr.png", "grad_variance.png", "results.npz", "returns.png",
         "summary.json"]
@@ -563,11 +566,14 @@ def test_run_with_an_mlp_policy_and_adam_writes_the_folder(tmp_path):
     (["--actor-optimizer", "adamw"], "--actor-optimizer"),
     (["--activation", "gelu"], "--activation"),
 ])
-def test_general_flags_usage_errors(tmp_path, argv, flag):
-    proc = cli("jaxmvd.run", *argv, "--epochs", 2, cwd=tmp_path)
-    assert proc.returncode == 2 and flag in proc.stderr
-    assert_no_traceback(proc.stderr)
-    assert len(proc.stderr.strip().splitlines()) <= 2
+def test_general_flags_usage_errors(tmp_path, argv, flag, capsys, monkeypatch):
+    from jaxmvd.run import main
+    monkeypatch.chdir(tmp_path)
+    code, out, err = _main_in_process(main, [*argv, "--epochs", 2], capsys)
+    assert code == 2 and out == "" and f"argument {flag}:" in err, (code, out, err)
+    assert_no_traceback(err)
+    assert len(err.strip().splitlines()) == 1, err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_sweep_parses_the_general_axes():

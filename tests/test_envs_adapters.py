@@ -3,7 +3,6 @@ no auto-reset, and what they say of themselves (bounds, sizes, time limit) is th
 
 gymnax is an optional extra (`pip install 'jaxmvd[envs]'`): its tests are skipped without it.
 brax is a core dependency; its physics test compiles an MJX step (about 20 s on 2 cores)."""
-import subprocess
 import sys
 
 import jax
@@ -111,17 +110,14 @@ def test_gymnax_bad_ids_are_one_line_errors(name, params, message):
     assert message in str(err.value) and "\n" not in str(err.value)
 
 
-def test_gymnax_missing_names_the_extra():
-    """With gymnax not importable, a gymnax id is a one-line error naming the extra (a fresh
-    interpreter where importing gymnax fails)."""
-    code = ("import sys; sys.modules['gymnax'] = None\n"
-            "import envs\n"
-            "try:\n    envs.make('gymnax:Reacher-misc')\n"
-            "except ValueError as e:\n    print('ERR', e)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120).stdout.strip().splitlines()
-    assert out == ["ERR env 'gymnax:Reacher-misc' needs gymnax, an optional extra: "
-                   "pip install 'jaxmvd[envs]'"]
+def test_gymnax_missing_names_the_extra(monkeypatch):
+    """With gymnax not importable (None in sys.modules makes `import gymnax` fail), a gymnax id
+    is a one-line error naming the extra."""
+    monkeypatch.setitem(sys.modules, "gymnax", None)
+    with pytest.raises(ValueError) as err:
+        envs.make("gymnax:Reacher-misc")
+    assert str(err.value) == ("env 'gymnax:Reacher-misc' needs gymnax, an optional extra: "
+                              "pip install 'jaxmvd[envs]'")
 
 
 def test_gymnax_env_reaches_the_trainer():
@@ -129,10 +125,12 @@ def test_gymnax_env_reaches_the_trainer():
     Reacher has two actions and no bounds: it takes the general path, where the default rbf
     policy's one-line error says to use "linear" or "mlp", not a traceback."""
     pytest.importorskip("gymnax")
-    cfg = Config(env="gymnax:Pendulum-v1", estimator="mvd", num_seeds=2, num_repeats=1,
-                 epochs=3, rbf_per_dim=5)
-    result = train(cfg, jax.random.key(0))
-    assert result.returns.shape == (2, 1, 3) and np.all(np.isfinite(result.returns))
+    # the run `test_cli_trains_a_gymnax_env` asks for (the CLI trains in chunks of one epoch
+    # here): that test reuses this one's compiled program
+    cfg = Config.paper("gymnax:Pendulum-v1", "sf", num_seeds=2, num_repeats=1, epochs=2,
+                       rbf_per_dim=5)
+    result = train(cfg, jax.random.key(0), chunk_epochs=1)
+    assert result.returns.shape == (2, 1, 2) and np.all(np.isfinite(result.returns))
     assert result.env_info["episode_length"] == 200
     with pytest.raises(ValueError) as err:
         train(cfg.replace(env="gymnax:Reacher-misc"), jax.random.key(0))
@@ -206,9 +204,11 @@ def test_adapter_ids_pass_validation():
 # ----------------------------------------------------------------------------------------------
 # The command line: --env takes the new ids and hands them to the trainer
 # ----------------------------------------------------------------------------------------------
-def cli(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True,
-                          timeout=timeout)
+def cli(module, *args, capsys):
+    """(exit status, stdout, stderr) of `python -m module args`, its main called in-process."""
+    from tests.test_cli import _main_in_process
+    main = __import__(module, fromlist=["main"]).main
+    return _main_in_process(main, args, capsys)
 
 
 @pytest.mark.parametrize("args, message", [
@@ -219,20 +219,24 @@ def cli(*args, timeout=300):
      "this env has not: use 'linear' or 'mlp' (sweep point env='lqr-4x2'"),
     (("jaxmvd.run", "--env", "gym:Pendulum-v1"), "unknown env 'gym:Pendulum-v1'; allowed: "),
 ])
-def test_cli_env_ids_reach_the_trainer(args, message):
+def test_cli_env_ids_reach_the_trainer(args, message, tmp_path, capsys, monkeypatch):
     """The id is parsed, the env made and the trainer's own check reached: its one-line usage
     error (exit 2) names what the rbf policy lacks, not a traceback."""
-    out = cli(*args)
-    assert out.returncode == 2, out.stderr
-    lines = [line for line in out.stderr.splitlines() if "error:" in line]
-    assert len(lines) == 1 and message in lines[0] and "Traceback" not in out.stderr
+    monkeypatch.chdir(tmp_path)
+    code, out, err = cli(*args, "--no-compile-cache", capsys=capsys)
+    assert code == 2 and out == "", (code, out, err)
+    lines = [line for line in err.splitlines() if "error:" in line]
+    assert len(lines) == 1 and message in lines[0] and "Traceback" not in err, err
+    assert list(tmp_path.iterdir()) == []
 
 
-def test_cli_trains_a_gymnax_env(tmp_path):
+def test_cli_trains_a_gymnax_env(tmp_path, capsys, monkeypatch):
     pytest.importorskip("gymnax")
-    out = cli("jaxmvd.run", "--env", "gymnax:Pendulum-v1", "--estimator", "sf", "--seeds", "2",
-              "--repeats", "1", "--epochs", "2", "--rbf-per-dim", "5", "--no-compile-cache",
-              "--out", str(tmp_path / "run"))
-    assert out.returncode == 0, out.stderr
-    assert "gymnax:Pendulum-v1" in out.stdout
+    monkeypatch.chdir(tmp_path)
+    code, out, err = cli("jaxmvd.run", "--env", "gymnax:Pendulum-v1", "--estimator", "sf",
+                         "--seeds", "2", "--repeats", "1", "--epochs", "2", "--rbf-per-dim", "5",
+                         "--no-compile-cache",
+                         "--out", str(tmp_path / "run"), capsys=capsys)
+    assert code == 0, err
+    assert "gymnax:Pendulum-v1" in out
     assert (tmp_path / "run" / "results.npz").exists()
