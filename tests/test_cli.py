@@ -215,7 +215,8 @@ def test_preset_authors_is_config_authors_code():
 def test_ctrl_c_stops_at_the_next_chunk_and_writes_nothing(tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen(
-        _command("jaxmvd.run", *TINY, "--epochs", 20000, "--chunk-epochs", 100, "--out", out),
+        _command("jaxmvd.run", *TINY, "--epochs", 20000, "--chunk-epochs", 10,
+                 "--episode-length", 20, "--out", out),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(), cwd=tmp_path)
     seen = []
     try:
@@ -223,7 +224,7 @@ def test_ctrl_c_stops_at_the_next_chunk_and_writes_nothing(tmp_path):
             seen.append(line)
             if ": epoch " in line:
                 break
-        assert seen and "100/20000" in seen[-1], "".join(seen)
+        assert seen and "epoch 10/20000" in seen[-1], "".join(seen)
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=60)
     finally:

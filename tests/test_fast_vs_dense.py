@@ -93,20 +93,24 @@ def test_episode_length_not_a_multiple_of_the_update_block():
     _compare(cfg)
 
 
+# One process with two CPU devices trains on one of them, then on both.
 _SHARDED = """
 import json, sys, jax
 sys.path.insert(0, {root!r})
 from jaxmvd import Config, train
 cfg = Config.paper("pendulum", "mvd", num_seeds=3, num_repeats=1, epochs=3, episode_length=50,
                    rbf_per_dim=7, rbf_width=0.25, actor_lr=1e-3)
-r = train(cfg, jax.random.key(5))
-print(json.dumps(dict(devices=len(jax.devices()), returns=r.returns.tolist(),
-                      theta=r.actor_weights.tolist())))
+out = {{}}
+for name, devices in (("one", jax.devices()[:1]), ("two", jax.devices())):
+    r = train(cfg, jax.random.key(5), devices=devices)
+    out[name] = dict(devices=len(devices), returns=r.returns.tolist(),
+                     theta=r.actor_weights.tolist())
+print(json.dumps(out))
 """
 
 
-def _run_with_devices(n):
-    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n}",
+def _run_on_one_and_two_devices():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
                JAX_PLATFORMS="cpu")
     out = subprocess.run([sys.executable, "-c", _SHARDED.format(root=str(ROOT))], env=env,
                          capture_output=True, text=True, timeout=300, cwd=ROOT)
@@ -115,7 +119,8 @@ def _run_with_devices(n):
 
 
 def test_sharding_over_two_devices_gives_the_same_runs():
-    one, two = _run_with_devices(1), _run_with_devices(2)
+    runs = _run_on_one_and_two_devices()
+    one, two = runs["one"], runs["two"]
     assert (one["devices"], two["devices"]) == (1, 2)
     # 3 runs on 2 devices: a padding run is computed and dropped
     np.testing.assert_allclose(np.array(two["returns"]), np.array(one["returns"]), rtol=1e-5)

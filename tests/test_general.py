@@ -34,8 +34,9 @@ def train_general(cfg, key, env=None):
     return make_result(cfg, outs, theta, eta, timings, runner, env)
 
 
+# (MVD with the std schedule on MountainCar, MVD on Pendulum with a learned sigma and clipping:
+# a plain Pendulum MVD case would add two compiles and no path these do not take)
 @pytest.mark.parametrize("env_name, kind, extra", [
-    ("pendulum", "mvd", {}),
     ("pendulum", "sf", {}),
     ("mountaincar", "mvd", {}),
     ("pendulum", "pathwise", dict(sigma_schedule="learn", sigma_lr=1e-2)),

@@ -378,7 +378,7 @@ def test_learns_mountaincar():
     per_seed = r.eval_returns[:, 0, -5:].mean(axis=-1)
     assert np.all(per_seed > 50), per_seed
     # Control: no actor learning means the mean action stays 0, which never reaches the flag.
-    frozen = run(MOUNTAIN.replace(actor_lr=0.0, epochs=5))
+    frozen = run(MOUNTAIN.replace(actor_lr=0.0))   # a leaf value: the program above, reused
     np.testing.assert_array_equal(frozen.eval_returns, 0.0)
 
 
@@ -470,8 +470,9 @@ def test_env_with_two_actions_takes_the_general_path_and_zero_actions_raise():
 # Consistency between estimators and learning rates
 # ------------------------------------------------------------------------------------------------
 def test_sf_and_sf_nobaseline_differ():
-    a = run(LEARN.replace(estimator="sf"))   # cached by test_learns_pendulum
-    b = run(LEARN.replace(estimator="sf-nobaseline"))
+    # the programs test_zero_actor_lr_keeps_actor_zero compiles (actor_lr is a leaf value)
+    a = run(SMALL.replace(estimator="sf", epochs=3))
+    b = run(SMALL.replace(estimator="sf-nobaseline", epochs=3))
     assert not np.array_equal(a.actor_weights, b.actor_weights)
     assert not np.array_equal(a.returns, b.returns)
 
