@@ -131,7 +131,7 @@ def test_second_call_with_other_leaf_values_compiles_nothing():
 
 
 def test_an_equal_env_object_reuses_the_program():
-    cfg = TINY.replace(num_seeds=1, epochs=2)
+    cfg = TINY.replace(num_seeds=3, epochs=2)   # the program the test above compiles
     train(cfg, 0)
     assert train(cfg, 0, env=envs.make("pendulum")).timings["compile_seconds"] == 0.0
     other = train(cfg, 0, env=envs.make("pendulum", max_torque=1.0))
@@ -188,7 +188,7 @@ def test_bad_axes_raise_one_line_before_compiling(axes, text):
 
 
 def test_axis_wins_over_the_config_value():
-    g = sweep(TINY.replace(actor_lr=-5.0, epochs=1), 0, actor_lr=[1e-3])
+    g = sweep(TINY.replace(actor_lr=-5.0), 0, actor_lr=[1e-3])   # TINY's static fields
     assert g.point().config.actor_lr == 1e-3
 
 
