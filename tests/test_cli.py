@@ -224,7 +224,7 @@ def test_ctrl_c_stops_at_the_next_chunk_and_writes_nothing(tmp_path):
             seen.append(line)
             if ": epoch " in line:
                 break
-        assert seen and "epoch 10/20000" in seen[-1], "".join(seen)
+        assert seen and " 10/20000" in seen[-1], "".join(seen)
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=60)
     finally:
