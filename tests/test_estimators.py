@@ -31,17 +31,14 @@ FUNCS = {
 POINTS = [(0.0, 1.0), (0.7, 0.3), (-1.3, 2.0), (2.5, 0.1)]
 
 
-_JITTED: dict = {}
-
-
 def draws(kind, f, mu, sigma, seed=0, n=N, baseline=0.0):
-    """n independent one-sample estimates, float64 on the host (compiled once per (kind, f):
-    mu, sigma and the baseline are arguments)."""
+    """n independent one-sample estimates, float64 on the host."""
     keys = jax.random.split(jax.random.key(seed), n)
-    if (kind, f) not in _JITTED:
-        _JITTED[kind, f] = jax.jit(lambda keys, mu, sigma, baseline: jax.vmap(
-            lambda k: gaussian_mean_grad(kind, f, mu, sigma, k, baseline=baseline))(keys))
-    run = _JITTED[kind, f]
+
+    @jax.jit
+    def run(keys, mu, sigma, baseline):
+        return jax.vmap(lambda k: gaussian_mean_grad(kind, f, mu, sigma, k, baseline=baseline))(keys)
+
     out = np.asarray(run(keys, jnp.float32(mu), jnp.float32(sigma), jnp.float32(baseline)), np.float64)
     assert out.shape == (n,)
     assert np.all(np.isfinite(out))
