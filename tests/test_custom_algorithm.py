@@ -78,3 +78,21 @@ def test_its_own_validation_and_the_other_algorithms_fields():
         CFG.replace(num_envs=4).validate()
     with pytest.raises(ValueError, match="algorithm='nope' is unknown; allowed: ac, a2c"):
         CFG.replace(algorithm="nope").validate()
+
+
+def test_the_command_line_trains_it(tmp_path, capsys):
+    """The CLI leg: `python -m jaxmvd.run --algorithm reinforce` (in-process, since the
+    registration lives in this process) offers and trains it, and writes the whole folder."""
+    from jaxmvd import run
+    from jaxmvd.output import load_results
+    out = tmp_path / "out"
+    status = run.main(["--preset", "none", "--algorithm", "reinforce", "--env", "pendulum",
+                       "--estimator", "sf", "--policy", "linear", "--critic", "linear",
+                       "--seeds", "2", "--repeats", "1", "--epochs", "3",
+                       "--episode-length", "20", "--grad-variance-samples", "4",
+                       "--actor-lr", "1e-3", "--critic-lr", "0.1", "--no-compile-cache",
+                       "--out", str(out)])
+    printed = capsys.readouterr().out
+    assert status == 0 and "pendulum" in printed and str(out) in printed
+    written = load_results(out)["sf"]
+    np.testing.assert_array_equal(written["returns"], train(CFG, jax.random.key(0)).returns)
