@@ -122,11 +122,11 @@ def updates(cfg):
 
 
 @pytest.mark.parametrize("changes, message", [
-    (dict(env="pendulum", q_source="oracle"), "q_source='oracle' needs an env with exact "
-     "Q-values"),
+    (dict(env="pendulum", q_source="oracle"), "q_source='oracle' needs an env with exact_q "
+     "and exact_value"),
     (dict(q_source="oracle", policy="mlp"), "q_source='oracle' needs policy='linear'"),
-    (dict(q_source="oracle", episode_length=10), "q_source='oracle' needs the episode to be "
-     "the env's horizon: episode_length=10"),
+    (dict(q_source="oracle", episode_length=10), "q_source='oracle' needs episode_length = "
+     "the env's horizon 20"),
     (dict(q_source="rollout", estimator="pathwise"), "q_source='rollout' with "
      "estimator='pathwise' is not built"),
     (dict(critic_time=True), "critic_time=True is not built for algorithm='a2c'"),

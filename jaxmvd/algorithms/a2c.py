@@ -132,22 +132,6 @@ def epochs_for_budget(cfg, env, env_steps: int) -> int:
     return max(1, int(env_steps) // per_epoch)
 
 
-def check_oracle(cfg, base, length) -> None:
-    """One-line ValueError unless q_source 'oracle' can run on the (unwrapped) env `base`: it
-    has `exact_q` and `exact_value` (envs.lqr.LQR) and the episode is its whole horizon (the
-    exact Q counts the time left to it)."""
-    if not (callable(getattr(base, "exact_q", None))
-            and callable(getattr(base, "exact_value", None))):
-        raise ValueError(f"q_source='oracle' needs an env with exact Q-values (the LQRs, e.g. "
-                         f"'lqr-1d', 'lqr-4x2'); env={cfg.env!r} has none: use 'critic' or "
-                         "'rollout'")
-    horizon_steps = getattr(base, "max_episode_steps", None)
-    if length != horizon_steps:
-        raise ValueError(f"q_source='oracle' needs the episode to be the env's horizon: "
-                         f"episode_length={length}, {cfg.env!r} has T={horizon_steps}; use "
-                         f"episode_length=None")
-
-
 def oracle_values(base, cfg, theta, sigma):
     """(q, v): q(t, x, a) = Q^pi_t(x, a) and v(t, x) = V^pi_t(x), the exact values
     (`envs.lqr.LQR.exact_q`, `exact_value`) of the linear policy theta = {w = K', b} at sigma,
@@ -226,8 +210,8 @@ class A2C(Runner):
         self.truth = shared.has_exact_gradient(cfg, env, self.length)
         self.updates = updates_per_epoch(cfg, self.length)
         self.base = getattr(env, "unwrapped", env)
-        if cfg.q_source == "oracle":
-            check_oracle(cfg, self.base, self.length)
+        # q_source 'oracle''s env checks (exact Q, the whole horizon): jaxmvd.spec, for every
+        # algorithm, before this runner is built
         if cfg.q_source == "rollout" and cfg.branch_horizon is None and est.get(
                 cfg.estimator).has_branches and self.length > MAX_BRANCH_STEPS:
             raise ValueError(
@@ -503,4 +487,4 @@ class A2C(Runner):
 
 __all__ = ["A2C", "Carry", "Envs", "gae", "updates_per_epoch", "branch_actions_per_step",
            "horizon", "env_steps_per_update", "env_steps_per_epoch", "epochs_for_budget",
-           "check_oracle", "oracle_values", "MAX_BRANCH_STEPS"]
+           "oracle_values", "MAX_BRANCH_STEPS"]
