@@ -153,7 +153,8 @@ class Config:
         "a2c: normalise SF's advantages (and MVD's Q+ - Q-, per coordinate) over the batch")})
     q_source: str = field(default="critic", metadata={"static": True, "help": (
         "where the actor's Q-values come from: 'critic' (Q(s, a) = r + gamma V(s') with the "
-        "learned critic, the paper's), 'rollout' (simulated returns: SF's reward-to-go, MVD's "
+        "learned critic, the paper's), 'rollout' (simulated returns: SF's discounted return from "
+        "the step on, MVD's "
         "+ and - branches continuing under the policy with common random numbers, the critic "
         "only where a branch stops before the episode ends) or 'oracle' (the exact Q^pi of the "
         "current policy, on envs that provide it: the LQRs with the linear policy); anything "
@@ -164,9 +165,9 @@ class Config:
         "bootstrap); only with q_source 'rollout' and an estimator with branches")})
     critic_time: bool = field(default=False, metadata={"static": True, "help": (
         "append the time left (T - t)/T to the critic's input, so that it can represent a "
-        "finite-horizon value (general path)")})
+        "value with a finite horizon (general path)")})
     truth_samples: Optional[int] = field(default=None, metadata={"static": True, "help": (
-        "draws per epoch of the gradient-truth probe on envs with an exact gradient (none = "
+        "draws per epoch of the gradient truth probe on envs with an exact gradient (none = "
         "100 there; independent of grad_variance_samples)")})
 
     # The docstring's per-field part is the fields' help: one text for it and for --help.

@@ -23,7 +23,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from jaxmvd import Config, Result  # noqa: E402
-from jaxmvd import output, plots  # noqa: E402
+from jaxmvd import config, output, plots  # noqa: E402
 from jaxmvd.cli import flag_of  # noqa: E402
 
 TINY = ["--seeds", "2", "--repeats", "1", "--rbf-per-dim", "5"]
@@ -196,7 +196,8 @@ def test_help_shows_every_config_flag_with_its_default(capsys):
     for text in ("--seeds", "--repeats", "--episode-length", "--preset", "--out", "--seed",
                  "(default: 0.0001)", "(default: 500)", "--preset none: true",
                  "--mvd-branch-state {current,next}", "--probe {frozen,mixed}",
-                 "(default: current)", "(default: frozen)", "{paper,authors,a2c,none}"):
+                 "(default: current)", "(default: frozen)",
+                 "{" + ",".join(config.PRESETS) + "}"):
         assert text in out, text
 
 
