@@ -94,7 +94,8 @@ def test_general_ac_counts_its_probe_draws(no_compile):
     env = check(small)
     fields = [p.fields for p in GeneralAC.memory_per_run(small, env)]
     # lqr-1d with the linear policy over its horizon: the truth probe runs, and is counted
-    assert fields.count(("grad_variance_samples",)) == 2 and len(fields) == 3
+    assert fields.count(("grad_variance_samples",)) == 1 and ("truth_samples",) in fields
+    assert len(fields) == 3
 
 
 def test_cli_refuses_the_a2c_batch_in_one_line(capsys, no_compile):
@@ -177,8 +178,11 @@ def test_summary_of_an_all_nan_probe_is_nan_without_a_warning_and_noted():
     # one finite value among the NaNs: that value, and no note
     snr = res.grad_snr.copy()
     snr[0, 0, 0] = 2.5
-    some = dataclasses.replace(res, grad_snr=snr, probe_cosine=np.ones_like(snr),
-                               grad_snr_norm=np.ones_like(snr))
+    finite = {name: np.ones_like(snr) for name in (
+        "probe_cosine", "probe_rel_error", "grad_snr_norm", "probe_bias", "probe_noise_floor",
+        "grad_snr_unbiased", "critic_value_error", "grad_cosine", "grad_rel_error")
+        if getattr(res, name, None) is not None}
+    some = dataclasses.replace(res, grad_snr=snr, **finite)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         summary = some.summary()
