@@ -77,7 +77,7 @@ np.savez({out!r}, shards=np.array(shards[:n_shards]), processes=jax.process_coun
          sweep_shards=np.array(shards[n_shards:n_sweep]), sweep_returns=sw.returns,
          sweep_actor=sw.actor_weights,
          devices=jax.device_count(), timings=np.array(sorted(r.timings.items()), dtype=object),
-         **{{k: getattr(r, k) for k in {arrays!r}}})
+         **{{k: getattr(r, k) for k in {arrays!r} if getattr(r, k) is not None}})
 distributed.shutdown()
 """
 
@@ -92,7 +92,8 @@ assert jax.device_count() == 4
 for name, kw, devices in (("lib", {lib}, jax.devices()[:2]), ("cli", {cli}, None)):
     seed = kw.pop("seed")
     r = train(Config.paper(**kw), jax.random.key(seed), devices=devices)
-    np.savez({out!r} + name + ".npz", **{{k: getattr(r, k) for k in {arrays!r}}})
+    np.savez({out!r} + name + ".npz",
+             **{{k: getattr(r, k) for k in {arrays!r} if getattr(r, k) is not None}})
 kw = dict({lib}); seed = kw.pop("seed")
 sw = jaxmvd.sweep(Config.paper(**kw), jax.random.key(seed), devices=jax.devices()[:2],
                   actor_lr={lrs!r})
@@ -195,7 +196,8 @@ def test_two_processes_one_device_each_equal_one_process_on_two_devices(launched
     # 3 runs padded to 4 over 2 devices: each process holds (so computed) only its own 2 runs,
     # in every gathered output (2 chunks of outputs, then the final weights)
     assert (p0["shards"] == [[[0, 2]]] * 3).all() and (p1["shards"] == [[[2, 4]]] * 3).all()
-    for name in ARRAYS:  # every process gets the same complete Result, bit for bit ...
+    assert {n for n in ARRAYS if n in p0} == {n for n in ARRAYS if n in ref} >= {"returns"}
+    for name in (n for n in ARRAYS if n in ref):  # every process: the same Result, bit for bit
         np.testing.assert_array_equal(p0[name], p1[name], err_msg=name)
         # ... equal to one process on 2 devices (the same work per device), bit for bit
         np.testing.assert_array_equal(p0[name], ref[name], err_msg=name)
@@ -243,7 +245,9 @@ def test_command_line_two_processes_two_devices_each(launched):
     config = json.loads((tmp / "out" / "config.json").read_text())
     assert (config["device"]["count"], config["device"]["processes"]) == (4, 2)
     got, ref = _arrays(tmp / "out" / "results.npz"), _arrays(tmp / "ref_cli.npz")
-    for name in ARRAYS:
+    # results.npz holds exactly the arrays the Result has (None ones are left out), as train's
+    assert set(got) - {"estimators"} == set(ref) >= {"returns", "grad_variance"}
+    for name in ref:
         np.testing.assert_array_equal(got[name], ref[name], err_msg=name)
 
 
