@@ -130,8 +130,9 @@ def updates(cfg):
     (dict(q_source="rollout", estimator="pathwise"), "q_source='rollout' with "
      "estimator='pathwise' is not built"),
     (dict(critic_time=True), "critic_time=True is not built for algorithm='a2c'"),
-    (dict(env="pendulum", q_source="rollout", episode_length=1001), "branch_horizon=None runs "
-     "every branch to the episode's end, up to 1000 steps"),
+    # the one budget rule of jaxmvd.spec, as under "ac": 2 x 1 x 2000^2 steps > 2^22
+    (dict(env="pendulum", q_source="rollout", episode_length=2000), "set a branch_horizon, "
+     "e.g. 1048"),
 ])
 def test_values_that_do_not_apply_are_one_line_errors(changes, message):
     cfg = Config.a2c("lqr-1d", "mvd", policy="linear").replace(**changes)

@@ -78,8 +78,6 @@ from jaxmvd.spec import episode_length
 RESET_STREAM = 2**32 - 2
 # The std of a batch below this is taken as this (normalisation of a constant batch).
 NORM_EPS = 1e-8
-# branch_horizon None (to the episode's end) is refused above this episode length.
-MAX_BRANCH_STEPS = 1000
 
 
 def updates_per_epoch(cfg, length: int) -> int:
@@ -210,15 +208,9 @@ class A2C(Runner):
         self.truth = shared.has_exact_gradient(cfg, env, self.length)
         self.updates = updates_per_epoch(cfg, self.length)
         self.base = getattr(env, "unwrapped", env)
-        # q_source 'oracle''s env checks (exact Q, the whole horizon): jaxmvd.spec, for every
-        # algorithm, before this runner is built
-        if cfg.q_source == "rollout" and cfg.branch_horizon is None and est.get(
-                cfg.estimator).has_branches and self.length > MAX_BRANCH_STEPS:
-            raise ValueError(
-                f"branch_horizon=None runs every branch to the episode's end, up to "
-                f"{self.length - 1} steps after its first (E T (1 + K L) env steps per update); "
-                f"above an episode length of {MAX_BRANCH_STEPS} give a branch_horizon, e.g. "
-                f"branch_horizon=50")
+        # q_source's env checks (oracle's exact Q over the whole horizon, rollout's budget of
+        # branch steps to the episode's end): jaxmvd.spec, for every algorithm, before this
+        # runner is built
 
     @classmethod
     def memory_per_run(cls, cfg, env) -> list:
@@ -487,4 +479,4 @@ class A2C(Runner):
 
 __all__ = ["A2C", "Carry", "Envs", "gae", "updates_per_epoch", "branch_actions_per_step",
            "horizon", "env_steps_per_update", "env_steps_per_epoch", "epochs_for_budget",
-           "oracle_values", "MAX_BRANCH_STEPS"]
+           "oracle_values"]
