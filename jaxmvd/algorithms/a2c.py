@@ -66,7 +66,7 @@ import jax.numpy as jnp
 from jaxmvd import diagnostics
 from jaxmvd import estimators as est
 from jaxmvd.algorithms import shared
-from jaxmvd.algorithms.base import MemoryPart, Runner
+from jaxmvd.algorithms.base import MemoryPart
 from jaxmvd.algorithms.shared import Params
 from jaxmvd.checks import check_int, check_real
 from jaxmvd.optim import ascend
@@ -170,7 +170,7 @@ class Carry(NamedTuple):
     envs: Envs
 
 
-class A2C(Runner):
+class A2C(shared.ParamsRunner):
     """The per-run computation of A2C."""
 
     FIELDS = ("num_envs", "rollout_length", "gae_lambda", "normalize_advantage")
@@ -231,15 +231,6 @@ class A2C(Runner):
 
     def env_steps_per_epoch(self, cfg) -> int:
         return env_steps_per_epoch(cfg, self.action_dim, self.length)
-
-    def feature_count(self, cfg):
-        return shared.feature_count(self, cfg)
-
-    def weights(self, cfg, params):
-        return shared.flat_weights(params)
-
-    def final_weights(self, carry: Carry):
-        return carry.params.theta, carry.params.eta
 
     # --- set-up -------------------------------------------------------------------------------
     def initial_carry(self, cfg, log_sigma, run_keys) -> Carry:

@@ -82,7 +82,7 @@ from jaxmvd import diagnostics
 from jaxmvd import estimators as est
 from jaxmvd import parametrisations
 from jaxmvd.algorithms import shared
-from jaxmvd.algorithms.base import MemoryPart, Runner
+from jaxmvd.algorithms.base import MemoryPart
 from jaxmvd.algorithms.fast_ac import FastAC
 from jaxmvd.algorithms.shared import Params
 from jaxmvd.optim import ascend
@@ -121,7 +121,7 @@ class StepCarry(NamedTuple):
     sq: Any = None
 
 
-class GeneralAC(Runner):
+class GeneralAC(shared.ParamsRunner):
     """The paper's actor-critic for any parametrisation, optimiser and action dimension."""
 
     @classmethod
@@ -178,15 +178,6 @@ class GeneralAC(Runner):
             parts.append(MemoryPart(f"the truth probe's {name}={n} episodes",
                                     4 * n * (2 * p + 2 * obs + 4), (name,)))
         return parts
-
-    def feature_count(self, cfg):
-        return shared.feature_count(self, cfg)
-
-    def weights(self, cfg, params):
-        return shared.flat_weights(params)
-
-    def final_weights(self, carry: Carry):
-        return carry.params.theta, carry.params.eta
 
     def initial_carry(self, cfg, log_sigma, run_keys) -> Carry:
         params = shared.initial_params(self, cfg, log_sigma, run_keys)

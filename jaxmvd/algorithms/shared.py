@@ -1,6 +1,7 @@
-"""What the algorithms on parametrised nets share (`general_ac.GeneralAC`, `a2c.A2C`): the nets,
-their parameters and optimiser states, Q-hat, the gradient-variance probe, the evaluation
-episode and the exact gradient of the gradient-truth diagnostics.
+"""What the algorithms on parametrised nets share (`general_ac.GeneralAC`, `a2c.A2C`): their
+base class (`ParamsRunner`: the weights they report), the nets, their parameters and optimiser
+states, Q-hat, the gradient-variance probe, the evaluation episode and the exact gradient of the
+gradient-truth diagnostics.
 
 The functions take the runner `run` (a `jaxmvd.algorithms.Runner` with `obs_dim` and
 `action_dim` set, see `dims`) for its env, its episode length and its `continuation`.
@@ -17,6 +18,7 @@ import numpy as np
 from jaxmvd import diagnostics
 from jaxmvd import estimators as est
 from jaxmvd import optim, parametrisations
+from jaxmvd.algorithms.base import Runner
 from jaxmvd.schedule import learns_sigma
 
 # The parameters' initial key is fold_in(run key, INIT_STREAM), a stream no epoch uses.
@@ -34,6 +36,20 @@ class Params(NamedTuple):
     critic_state: Any
     log_sigma: Any
     sigma_state: Any
+
+
+class ParamsRunner(Runner):
+    """A runner on parametrised nets whose carry holds its `Params` as `carry.params`
+    (`GeneralAC`, `A2C`): the weights it reports and its feature count, written once."""
+
+    def feature_count(self, cfg):
+        return feature_count(self, cfg)
+
+    def weights(self, cfg, params):
+        return flat_weights(params)
+
+    def final_weights(self, carry):
+        return carry.params.theta, carry.params.eta
 
 
 def dims(env) -> tuple:
@@ -185,7 +201,7 @@ def evaluate(run, actor, theta, key):
     return ret
 
 
-__all__ = ["Params", "INIT_STREAM", "Q_DRAW_STREAM", "dims", "critic_input", "timed_value_fn",
+__all__ = ["Params", "ParamsRunner", "INIT_STREAM", "Q_DRAW_STREAM", "dims", "critic_input", "timed_value_fn",
            "has_exact_gradient", "nets", "optimisers",
            "feature_count", "flat_weights", "initial_params", "shape_action", "actor_scale",
            "value_fn", "q_fn", "probe", "linear_gain", "true_gradient", "evaluate"]
