@@ -26,6 +26,7 @@ from jaxmvd.algorithms import register as register_algorithm  # noqa: E402
 from jaxmvd.backend import enable_compilation_cache  # noqa: E402
 from jaxmvd.config import Config  # noqa: E402
 from jaxmvd.estimators import ESTIMATORS, gaussian_mean_grad, gaussian_std_grad  # noqa: E402,E501
+from jaxmvd.gradient_study import GradientDraws, gradient_draws  # noqa: E402
 from jaxmvd.result import Result  # noqa: E402
 from jaxmvd.sweeps import SweepResult, sweep  # noqa: E402
 from jaxmvd.trainer import check, clear_compile_cache, train  # noqa: E402
@@ -33,4 +34,5 @@ from jaxmvd.trainer import check, clear_compile_cache, train  # noqa: E402
 __version__ = "0.1.0"
 __all__ = ["Config", "Result", "train", "check", "sweep", "SweepResult", "Runner",
            "register_algorithm", "enable_compilation_cache", "clear_compile_cache",
-           "gaussian_mean_grad", "gaussian_std_grad", "ESTIMATORS", "__version__"]
+           "gaussian_mean_grad", "gaussian_std_grad", "ESTIMATORS", "gradient_draws",
+           "GradientDraws", "__version__"]

@@ -431,6 +431,19 @@ class GeneralAC(Runner):
         return shared.probe(self, cfg, nets, theta, eta, state, sigma, key, origin, v=v,
                             q_draw=q_draw)
 
+    def truth_draws(self, cfg, nets, txs, params: Params, sigma, key, n: int):
+        """n whole-episode estimates of g* with nothing updated (`episode(frozen=True)`, each
+        from its own s_0 ~ reset; keys split from `key`): (their summed directions, a pytree
+        shaped like theta with a leading axis n; under "critic" on an env with exact_value the
+        sums of (V - V^pi)^2 and (V^pi)^2 per draw, else None). The truth probe's draws, and
+        `jaxmvd.gradient_study`'s."""
+        def one(k):
+            k_reset, k_steps = jax.random.split(k)
+            end = self.episode(cfg, nets, txs, params, self.env.reset(k_reset), sigma, k_steps,
+                               frozen=True)
+            return end.g_sum, end.sq
+        return jax.vmap(one)(jax.random.split(key, n))
+
     def truth_probe(self, cfg, nets, txs, params: Params, sigma, key):
         """The true (dJ/dK, dJ/db) at the epoch's starting theta and sigma
         (`env.exact_gradient`, as the linear policy's {w = K', b}) and truth_samples
@@ -438,14 +451,8 @@ class GeneralAC(Runner):
         its own s_0 ~ reset, at the starting theta, critic and sigma), and the diagnostics of
         their N draws against it (`jaxmvd.diagnostics`; the module's docstring)."""
         truth = shared.true_gradient(self, cfg, params.theta, sigma)
-
-        def one(k):
-            k_reset, k_steps = jax.random.split(k)
-            end = self.episode(cfg, nets, txs, params, self.env.reset(k_reset), sigma, k_steps,
-                               frozen=True)
-            return end.g_sum, end.sq
-        n = cfg.truth_samples or TRUTH_SAMPLES
-        draws, sq = jax.vmap(one)(jax.random.split(key, n))
+        draws, sq = self.truth_draws(cfg, nets, txs, params, sigma, key,
+                                     cfg.truth_samples or TRUTH_SAMPLES)
         mean = jax.tree.map(lambda x: jnp.mean(x, axis=0), draws)
         K, b = shared.linear_gain(params.theta)
         out = dict(probe_cosine=diagnostics.cosine_similarity(mean, truth),
