@@ -52,7 +52,7 @@ CHECK_NS = (1, 10, 100, 1000)
 # XLA's CPU options for the draws' programs: LLVM's optimisation off compiles them in about half
 # the time, and the draws are cheap to run (they agree with the default's to float32 rounding).
 FAST_COMPILE = {"xla_backend_optimization_level": 0}
-# Compiled programs of this process: (cfg's static structure, env, n, fit_epochs) -> function.
+# Compiled programs of this process: (cfg's static structure, env, n, fit) -> function.
 _PROGRAMS: dict = {}
 
 
@@ -138,31 +138,32 @@ def check_inputs(cfg: Config, K, b, sigma, n, fit_epochs):
     return env, K, b, sigma
 
 
-def _program(cfg: Config, env, n: int, fit_epochs: int):
-    """The jitted (cfg, theta, sigma, key) -> (draws, sq, truth) of cfg's static structure."""
-    cache_key = (jax.tree.structure(cfg), env, n, fit_epochs)
+def _program(cfg: Config, env, n: int, fit: bool):
+    """The jitted (cfg, theta, sigma, key, fit_epochs) -> (draws, sq, truth) of cfg's static
+    structure; fit: whether it fits the critic (fit_epochs a traced count: one program for any)."""
+    cache_key = (jax.tree.structure(cfg), env, n, fit)
     if cache_key in _PROGRAMS:
         return _PROGRAMS[cache_key]
     runner = algorithms.make_runner(cfg, env)
 
-    def run(cfg, theta, sigma, key):
+    def run(cfg, theta, sigma, key, fit_epochs):
         nets, txs = shared.nets(runner, cfg), shared.optimisers(cfg)
         k_init, k_fit, k_draws = jax.random.split(key, 3)
         log_sigma = jnp.log(sigma)
         params = jax.tree.map(lambda x: x[0], shared.initial_params(
             runner, cfg, log_sigma[:1], k_init[None]))
         params = params._replace(theta=theta, log_sigma=log_sigma)
-        if fit_epochs:
+        if fit:
             # the actor's step size 0 (and a learned log sigma's): only the critic learns
             fit_cfg = cfg.replace(actor_lr=0.0 * cfg.actor_lr, **(
                 dict(sigma_lr=0.0 * cfg.sigma_lr) if learns_sigma(cfg) else {}))
 
-            def epoch(p, i):
+            def epoch(i, p):
                 k_reset, _, k_steps, _ = jax.random.split(jax.random.fold_in(k_fit, i), 4)
                 end = runner.episode(fit_cfg, nets, txs, p, runner.env.reset(k_reset), sigma,
                                      k_steps)
-                return p._replace(eta=end.params.eta, critic_state=end.params.critic_state), None
-            params, _ = jax.lax.scan(epoch, params, jnp.arange(fit_epochs))
+                return p._replace(eta=end.params.eta, critic_state=end.params.critic_state)
+            params = jax.lax.fori_loop(0, fit_epochs, epoch, params)
         draws, sq = runner.truth_draws(cfg, nets, txs, params, sigma, k_draws, n)
         return draws, sq, shared.true_gradient(runner, cfg, theta, sigma)
     options = dict(FAST_COMPILE) if jax.default_backend() == "cpu" else None
@@ -249,8 +250,8 @@ def gradient_draws(cfg: Config, K, b, sigma, n: int = 1000, key=0,
     key = _key(key)
     fit = int(fit_epochs) if reads_critic(cfg) else 0
     theta = dict(w=jnp.asarray(K.T, jnp.float32), b=jnp.asarray(b, jnp.float32))
-    draws, sq, truth = _program(cfg, env, int(n), fit)(
-        cfg, theta, jnp.asarray(sigma, jnp.float32), key)
+    draws, sq, truth = _program(cfg, env, int(n), reads_critic(cfg))(
+        cfg, theta, jnp.asarray(sigma, jnp.float32), key, jnp.asarray(fit, jnp.int32))
     steps = env_steps_per_draw(cfg, env)
     err = None
     if sq is not None:

@@ -19,6 +19,7 @@ answers, the settings, the wall time and the machine's load) and the figures.
 """
 from __future__ import annotations
 
+import argparse
 import concurrent.futures
 import os
 import sys
@@ -26,7 +27,7 @@ import time
 from pathlib import Path
 
 import envs
-from jaxmvd import gradient_study
+from jaxmvd import backend, gradient_study
 from jaxmvd import truth_report as tr
 from jaxmvd.cli import (Parser, UsageError, add_compile_cache_flag, check_out, comma_list,
                         interrupted_exit, parse_int, shown_command, start_command,
@@ -95,7 +96,7 @@ def plan(args) -> dict:
     if args.envs is not None:
         try:
             p["envs"] = comma_list(_env_list)(args.envs)
-        except ValueError as err:
+        except (argparse.ArgumentTypeError, ValueError) as err:
             raise UsageError("--envs", str(err)) from None
         p["curve_envs"] = tuple(e for e in p["curve_envs"] if e in p["envs"]) or p["envs"][-1:]
     for flag, name, least in (("--draws", "draws", 2), ("--fit-epochs", "fit_epochs", 0),
@@ -194,7 +195,9 @@ def main(argv=None) -> int:
                             curve_seeds=p["seeds"], curve_epochs=p["epochs"],
                             horizons={e: int(env_of[e].max_episode_steps) for e in env_of},
                             optimum={e: optimum[e] for e in p["curve_envs"]} if curves else {},
-                            machine=f"{os.cpu_count()} cores of {cpu_model()}")
+                            machine=f"{os.cpu_count()} cores of {cpu_model()}",
+                            compile_cache=not (args.no_compile_cache
+                                               or backend.compile_cache_disabled_by_env()))
             with study_folder(out, args.replace) as tmp:
                 for e in p["envs"]:
                     tr.plot_cosine(rows, e, tmp / tr.figure_name("cosine", e))

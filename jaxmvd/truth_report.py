@@ -86,6 +86,9 @@ def cell_row(draws, env) -> dict:
     row["cosine_at"] = {str(k): v for k, v in row["cosine_at"].items()}
     row["budget_cosine"] = {str(b): draws.cosine_at_budget(b) for b in budgets(env)}
     row["budget_draws"] = {str(b): draws.draws_for(b) for b in budgets(env)}
+    fit = draws.fit_env_steps   # the critic's fit paid from the same budget
+    row["budget_cosine_fit"] = {str(b): draws.cosine_at_budget(b - fit) for b in budgets(env)}
+    row["budget_draws_fit"] = {str(b): max(0, draws.draws_for(b - fit)) for b in budgets(env)}
     row["biased"] = bool(row["bias_floors"] > BIAS_FLOORS)
     return row
 
@@ -117,16 +120,24 @@ def _finite(x) -> bool:
     return x is not None and isinstance(x, (int, float)) and math.isfinite(x)
 
 
-def best_per_budget(rows: dict, env: str, policy: str, budget: int, oracle: bool) -> tuple:
-    """(estimator, mode) with the best cosine at `budget` env steps (None if none is finite);
-    oracle False leaves the oracle out (what a simulator alone allows)."""
-    cands = {(k, m): r["budget_cosine"][str(budget)] for (e, p, k, m), r in rows.items()
+def best_per_budget(rows: dict, env: str, policy: str, budget: int, oracle: bool,
+                    fit: bool = False) -> tuple:
+    """((estimator, mode), cosine) with the best cosine at `budget` env steps (None if none is
+    finite); oracle False leaves the oracle out (what a simulator alone allows); fit True pays
+    the critic's fit from the budget."""
+    col = "budget_cosine_fit" if fit else "budget_cosine"
+    cands = {(k, m): r[col][str(budget)] for (e, p, k, m), r in rows.items()
              if e == env and p == policy and (oracle or m != ORACLE)
-             and _finite(r["budget_cosine"][str(budget)])}
+             and _finite(r[col][str(budget)])}
     if not cands:
         return None, math.nan
     best = max(cands, key=cands.get)
     return best, cands[best]
+
+
+# The best cells the answer names: (key, the oracle allowed, the critic's fit paid).
+BEST_KINDS = (("any", True, False), ("simulation", False, False),
+              ("simulation, fit paid", False, True))
 
 
 def answers(rows: dict, skipped: dict, curves: dict, envs_: tuple, optimum: dict) -> dict:
@@ -136,12 +147,12 @@ def answers(rows: dict, skipped: dict, curves: dict, envs_: tuple, optimum: dict
         for p in POLICIES:
             for b in sorted({int(x) for (e, pp, _, _), r in rows.items() if e == env and pp == p
                              for x in r["budget_cosine"]}):
-                for oracle in (True, False):
-                    key, cos = best_per_budget(rows, env, p, b, oracle)
-                    out["best"][f"{env}/{p}/{b}/{'with' if oracle else 'without'} oracle"] = (
-                        None if key is None else dict(estimator=key[0], mode=key[1], cosine=cos,
-                                                      draws=rows[env, p, key[0], key[1]][
-                                                          "budget_draws"][str(b)]))
+                for what, oracle, fit in BEST_KINDS:
+                    key, cos = best_per_budget(rows, env, p, b, oracle, fit)
+                    row = None if key is None else rows[env, p, key[0], key[1]]
+                    out["best"][f"{env}/{p}/{b}/{what}"] = None if key is None else dict(
+                        estimator=key[0], mode=key[1], cosine=cos, biased=row["biased"],
+                        draws=row["budget_draws_fit" if fit else "budget_draws"][str(b)])
         for m in Q_MODES:
             cells = [(p, k) for (e, p, k, mm) in rows if e == env and mm == m]
             if cells:
@@ -169,19 +180,21 @@ def _cos(x) -> str:
 
 
 def best_table(ans: dict, envs_: tuple, horizons: dict) -> list:
-    """The best cosine per env step, as a table: per env, policy and budget the best cell with
-    and without the oracle."""
-    out = ["| env | policy | budget: env steps (episodes' worth) | best | its cosine (draws) | "
-           "best without the oracle | its cosine (draws) |", "|---|---|---|---|---|---|---|"]
+    """The best cosine per env step, as a table: per env, policy and budget the best cell of
+    each of BEST_KINDS."""
+    out = ["| env | policy | budget: env steps (episodes) | best of all | cosine (draws) | "
+           "best without the oracle | cosine (draws) | best without the oracle, the critic's "
+           "fit paid from the budget | cosine (draws) |", "|---|---|---|---|---|---|---|---|---|"]
     for env in envs_:
         for p in POLICIES:
             for b in sorted({int(k.split("/")[2]) for k in ans["best"]
                              if k.startswith(f"{env}/{p}/")}):
                 cells = [f"{b:,} ({b // horizons[env]})"]
-                for what in ("with", "without"):
-                    best = ans["best"][f"{env}/{p}/{b}/{what} oracle"]
+                for what, _, _ in BEST_KINDS:
+                    best = ans["best"][f"{env}/{p}/{b}/{what}"]
                     cells += (["none has the draws", ""] if best is None else
-                              [f"**{_name((best['estimator'], best['mode']))}**",
+                              [f"**{_name((best['estimator'], best['mode']))}**"
+                               + (" (biased)" if best["biased"] else ""),
                                f"{_cos(best['cosine'])} ({best['draws']})"])
                 out.append(f"| {env} | {p} | " + " | ".join(cells) + " |")
     return out
@@ -189,8 +202,10 @@ def best_table(ans: dict, envs_: tuple, horizons: dict) -> list:
 
 def answer_text(rows: dict, ans: dict, envs_: tuple, curves: dict, horizons: dict) -> list:
     lines = ["The best cosine with the exact gradient per env step: the cosine of the mean of the "
-             "draws a budget of env steps buys (the critic's fit, once per policy, not counted; "
-             "the oracle's Q is free):", "", *best_table(ans, envs_, horizons)]
+             "draws a budget of env steps buys (the oracle's Q is free; the critic's fit, once "
+             "per policy, is left out of the budget except in the last pair of columns; "
+             f"*biased*: its bias exceeds {BIAS_FLOORS:g} noise floors):", "",
+             *best_table(ans, envs_, horizons)]
     lines.append("")
     for env in envs_:
         items, clean = [], []
@@ -200,9 +215,12 @@ def answer_text(rows: dict, ans: dict, envs_: tuple, curves: dict, horizons: dic
                 continue
             total = len(biased) + len(ans["unbiased"][f"{env}/{m}"])
             if biased:
-                items.append(f"{m} ({len(biased)} of {total} cells: "
-                             + ", ".join(f"{estimator_label(c.split('/')[1])} at {c.split('/')[0]}"
-                                         for c in biased) + ")")
+                fine = ans["unbiased"][f"{env}/{m}"]
+                named = lambda cells: ", ".join(  # noqa: E731
+                    f"{estimator_label(c.split('/')[1])} at {c.split('/')[0]}" for c in cells)
+                items.append(f"{m} ({len(biased)} of {total} cells"
+                             + (f"; all but {named(fine)}" if fine and len(fine) < len(biased)
+                                else f": {named(biased)}" if fine else "") + ")")
             else:
                 clean.append(m)
         lines.append(f"- **{env}: bias beyond {BIAS_FLOORS:g} noise floors**: "
@@ -218,24 +236,21 @@ def answer_text(rows: dict, ans: dict, envs_: tuple, curves: dict, horizons: dic
                          for k, t in ans["targets"].items()) + ".")
     if curves:
         lines.append("")
-        met = [k.split("/", 1)[1] for k, c in ans["curves"].items() if c["met"]]
-        missed = [k.split("/", 1)[1] for k, c in ans["curves"].items() if not c["met"]]
-        lines.append(f"- **Training** ({', '.join(sorted({k.split('/')[0] for k in curves}))}): "
-                     f"closes at least {int(GAP_TARGET * 100)}% of the gap between the initial "
-                     "policy's J and the optimum (mean over seeds): "
-                     + (", ".join(met) if met else "no mode") + "; short of it: "
-                     + (", ".join(f"{k} ({curves[e + '/' + k]['gap_closed_mean']:.0%})"
-                                  for e in {x.split('/')[0] for x in curves}
-                                  for k in missed if e + '/' + k in curves) or "none") + ".")
-        critic = {k: c for k, c in ans["curves"].items() if "critic" in k}
-        if critic:
-            lines.append("- **MVD with a learned critic**: ends better than it starts with "
-                         + (", ".join(k.split("/", 1)[1].split(": ", 1)[1] for k, c
-                                      in critic.items() if c["better_than_start"]) or "no critic")
-                         + "; worse with "
-                         + (", ".join(k.split("/", 1)[1].split(": ", 1)[1] for k, c
-                                      in critic.items() if not c["better_than_start"]) or "none")
-                         + ".")
+        for env in sorted({k.split("/")[0] for k in curves}):
+            mine = {k.split("/", 1)[1]: c for k, c in curves.items() if k.startswith(env + "/")}
+            met = [m for m, c in mine.items() if c["gap_closed_mean"] >= GAP_TARGET]
+            short = [f"{m} ({c['gap_closed_mean']:.0%})" for m, c in mine.items()
+                     if c["gap_closed_mean"] < GAP_TARGET]
+            better = [m for m, c in mine.items() if "critic" in m and c["final_mean"] > c["start_mean"]]
+            worse = [m for m, c in mine.items() if "critic" in m and c["final_mean"] <= c["start_mean"]]
+            lines.append(f"- **Training on {env}** closes at least {int(GAP_TARGET * 100)}% of the "
+                         "gap between the initial policy's J and the optimum (mean over seeds) "
+                         f"with {', '.join(met) or 'no mode'}; short of it: "
+                         f"{', '.join(short) or 'none'}.")
+            if better or worse:
+                lines.append(f"- **A learned critic on {env}**: ends better than it starts with "
+                             f"{', '.join(better) or 'none'}; not better with "
+                             f"{', '.join(worse) or 'none'}.")
     return lines
 
 
@@ -295,7 +310,8 @@ def truth_md(rows, skipped, curves, ans, settings: dict) -> str:
            "own frozen episodes, those of the per-epoch truth probe) and holds them against the "
            f"exact gradient. Generated by `{' '.join(settings['command'])}` in "
            f"{settings['wall_seconds'] / 60:.1f} min on {settings['machine']} (load average "
-           f"{settings['load_start']:.1f} at the start, {settings['load_end']:.1f} at the end); "
+           f"{settings['load_start']:.1f} at the start, {settings['load_end']:.1f} at the end; "
+           f"JAX's persistent compilation cache {'on' if settings['compile_cache'] else 'off'}); "
            "every number below is computed from summary.json's.", "",
            "## Answer", "", *smoke_text(settings["quick"], settings["draws"]),
            *answer_text(rows, ans, envs_, curves, settings['horizons']), "",

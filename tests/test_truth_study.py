@@ -13,14 +13,15 @@ from jaxmvd import truth_report as tr
 K1, B1, S1 = [[-0.3]], [0.2], 0.5
 
 
-def test_draws_are_unbiased_against_the_exact_gradient_on_lqr_1d():
-    # MVD with Q simulated to the episode's end: 1500 draws; an unbiased mean lies within ~2
-    # noise floors of g* (2 coordinates), never 4. The z-score per coordinate too.
-    cfg = Config.lqr("lqr-1d", "mvd", q_source="rollout")
-    g = gradient_draws(cfg, K1, B1, S1, n=1500, key=3)
+def test_draws_are_unbiased_against_the_exact_gradient_on_lqr_1d(quick):
+    # MVD with Q simulated to the episode's end (the quick run's program: no compile here), 100
+    # draws at K = -0.3, b = 0.2: an unbiased mean lies within ~2 noise floors of g* (2
+    # coordinates), never 4; the z-score per coordinate too.
+    cfg = tr.cell_config("lqr-1d", "mvd", "rollout to the end")
+    g = gradient_draws(cfg, K1, B1, S1, n=truth.QUICK["draws"], key=3)
     d = g.diagnostics()
-    assert g.grad_K.shape == (1500, 1, 1) and g.grad_b.shape == (1500, 1)
-    assert 0 < d["noise_floor"] < 0.2 and d["bias"] < 4 * d["noise_floor"], d
+    assert g.grad_K.shape == (g.n, 1, 1) and g.grad_b.shape == (g.n, 1)
+    assert 0 < d["noise_floor"] < 0.3 and d["bias"] < 4 * d["noise_floor"], d
     flat = np.concatenate([g.grad_K.reshape(g.n, -1), g.grad_b], axis=1)
     truth_ = np.concatenate([g.true_K.ravel(), g.true_b])
     z = (flat.mean(0) - truth_) / (flat.std(0, ddof=1) / np.sqrt(g.n))
@@ -33,16 +34,18 @@ def test_draws_are_unbiased_against_the_exact_gradient_on_lqr_1d():
     assert g.env_steps_per_draw == 20 + 2 * 210 and g.fit_epochs == 0
 
 
-def test_a_critic_that_never_learned_is_biased_and_the_fit_removes_most_of_it():
-    # q_source critic with a zero critic (fit_epochs 0): Q-hat = r only, far from g*; the fit to
-    # the fixed policy (the runner's own training episodes, the actor frozen) brings it closer
-    cfg = Config.lqr("lqr-1d", "mvd", q_source="critic")
-    raw = gradient_draws(cfg, K1, B1, S1, n=200, fit_epochs=0).diagnostics()
-    fitted = gradient_draws(cfg, K1, B1, S1, n=200, fit_epochs=100)
+def test_a_bootstrap_from_a_critic_that_never_learned_is_biased_and_the_fit_helps(quick):
+    # MVD branches of 5 steps bootstrap with the critic (the quick run's program): with the
+    # zero critic (fit_epochs 0) the tail of the return is missing, many noise floors off g*; the
+    # fit to the fixed policy (the runner's own training episodes, the actor frozen) cuts it
+    cfg = tr.cell_config("lqr-1d", "mvd", "rollout H=5")
+    n = truth.QUICK["draws"]
+    raw = gradient_draws(cfg, K1, B1, S1, n=n, fit_epochs=0).diagnostics()
+    fitted = gradient_draws(cfg, K1, B1, S1, n=n, fit_epochs=200)
     d = fitted.diagnostics()
-    assert raw["bias_floors"] > 10 and d["bias"] < raw["bias"], (raw, d)
-    assert fitted.fit_epochs == 100 and fitted.fit_env_steps == 100 * 60
-    assert 0 <= d["critic_value_error"] < 1
+    assert raw["bias_floors"] > 3 > d["bias_floors"], (raw, d)
+    assert d["bias"] < 0.5 * raw["bias"], (raw, d)
+    assert fitted.fit_epochs == 200 and fitted.fit_env_steps == 200 * fitted.env_steps_per_draw
     # the fit left the policy where it was: the truth is that of (K1, B1, S1)
     dK, _, _ = envs.make("lqr-1d").exact_gradient(np.array(K1), np.array(B1), S1, 0.99)
     np.testing.assert_allclose(fitted.true_K, np.asarray(dK), rtol=1e-5)
