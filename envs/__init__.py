@@ -7,61 +7,67 @@
 >>> envs.make("lqr-4x2").exact_gradient(K, b, sigma, 0.99)   # envs/lqr.py
 >>> envs.make("gymnax:Reacher-misc")     # any gymnax or brax id: envs/adapters.py
 
-This package knows nothing of the trainer.
+`import envs` imports neither JAX nor brax: the names (`NAMES`, `is_name`, `check_name`) come
+from `envs.ids`; the classes and `make` load the environments' modules on first use, which then
+registers the built-in ones with brax as "jaxmvd/<name>". This package knows nothing of the
+trainer.
 """
 from __future__ import annotations
 
+import contextlib
 import functools
+import importlib
+import io
 
-from envs import adapters
-from envs._base import ClassicControlEnv, Env, State
-from envs.lqr import LQR
-from envs.mountain_car import MountainCar, MountainCarParams
-from envs.pendulum import Pendulum, PendulumParams, PendulumV0
+from envs.ids import BUILT_IN, EXTRA, NAMES, PREFIXES, check_name, is_adapter_id, is_name
 
-_REGISTRY = {
-    "pendulum": Pendulum, "Pendulum-v1": Pendulum,
-    "pendulum-v0": PendulumV0, "Pendulum-v0": PendulumV0,
-    "mountaincar": MountainCar, "MountainCarContinuous-v0": MountainCar,
-    "lqr-1d": functools.partial(LQR.preset, "1d"), "lqr-4x2": functools.partial(LQR.preset, "4x2"),
-}
-NAMES = tuple(_REGISTRY)
-# Besides NAMES: "gymnax:ID" and "brax:ID" for any id those libraries register (envs/adapters.py).
-PREFIXES = adapters.PREFIXES
+# public class -> its module of envs/
+_CLASSES = {"Env": "_base", "State": "_base", "ClassicControlEnv": "_base", "LQR": "lqr",
+            "MountainCar": "mountain_car", "MountainCarParams": "mountain_car",
+            "Pendulum": "pendulum", "PendulumParams": "pendulum", "PendulumV0": "pendulum"}
+_SUBMODULES = ("adapters", "lqr", "mountain_car", "pendulum")
 
 
-def is_name(name) -> bool:
-    """Whether `name` is one of NAMES or has the form "gymnax:ID" / "brax:ID" (the id itself
-    is checked by `make`, which imports the library)."""
-    return name in _REGISTRY or adapters.is_adapter_id(name)
+@functools.cache
+def _registry() -> dict:
+    """name -> the factory of NAMES' envs, their modules imported (brax's print on import kept
+    off stdout), each registered with brax as "jaxmvd/<name>"."""
+    with contextlib.redirect_stdout(io.StringIO()):   # brax -> mujoco prints on import
+        from brax import envs as brax_envs
+    registry = {}
+    for name, (module, cls_name, preset) in BUILT_IN.items():
+        cls = getattr(importlib.import_module(f"envs.{module}"), cls_name)
+        registry[name] = cls if preset is None else functools.partial(cls.preset, preset)
+        brax_envs.register_environment(f"jaxmvd/{name}", cls)
+    return registry
 
 
-def check_name(name) -> None:
-    """A one-line ValueError unless `is_name(name)`."""
-    if not is_name(name):
-        raise ValueError(f"unknown env {name!r}; allowed: {', '.join(NAMES)}, or gymnax:ID / "
-                         "brax:ID with ID in gymnax.registered_envs / brax.envs "
-                         f"(gymnax: {adapters.EXTRA})")
-
-
-def make(name: str, **params) -> Env:
+def make(name: str, **params):
     """The environment registered as `name`, with its parameters (physical constants, LQR
     matrices, gymnax EnvParams fields, brax constructor arguments) overridden by `params`."""
-    if adapters.is_adapter_id(name):
+    registry = _registry()
+    if is_adapter_id(name):
+        from envs import adapters
         return adapters.make(name, **params)
-    if name not in _REGISTRY:
+    if name not in registry:
         raise ValueError(f"unknown environment {name!r}; valid names: {', '.join(NAMES)}, or "
-                         f"gymnax:ID / brax:ID (gymnax: {adapters.EXTRA})")
-    return _REGISTRY[name](**params)
+                         f"gymnax:ID / brax:ID (gymnax: {EXTRA})")
+    return registry[name](**params)
 
 
-def _register_with_brax() -> None:
-    from brax import envs as brax_envs
-    for name, cls in _REGISTRY.items():
-        brax_envs.register_environment(f"jaxmvd/{name}", cls)
+def __getattr__(name):
+    if name in _CLASSES or name in _SUBMODULES:
+        _registry()
+        module = importlib.import_module(f"envs.{_CLASSES.get(name, name)}")
+        value = module if name in _SUBMODULES else getattr(module, name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'envs' has no attribute {name!r}")
 
 
-_register_with_brax()
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
+
 
 __all__ = ["make", "NAMES", "PREFIXES", "is_name", "check_name", "LQR", "Env", "State",
            "ClassicControlEnv", "Pendulum", "PendulumV0", "PendulumParams", "MountainCar",

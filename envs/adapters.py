@@ -35,18 +35,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs._base import Env, State
-
-PREFIXES = ("gymnax:", "brax:")
-EXTRA = "pip install 'jaxmvd[envs]'"
+from envs.ids import EXTRA, PREFIXES, is_adapter_id
 # Box bounds at least this large (gymnax writes float32's max for "unbounded") are not bounds.
 UNBOUNDED = 1e30
 BRAX_EPISODE_LENGTH = 1000   # brax.envs.create's default episode_length
 BRAX_BACKEND = "mjx"
-
-
-def is_adapter_id(name) -> bool:
-    return isinstance(name, str) and any(name.startswith(p) and len(name) > len(p)
-                                         for p in PREFIXES)
 
 
 def make(name: str, **params) -> Env:

@@ -2,9 +2,13 @@
 
 - `use_all_cores()` (run by `import jaxmvd`): the trainer shards its runs over the devices, and
   JAX's CPU backend starts with one device unless told otherwise, so jaxmvd sets JAX's
-  `jax_num_cpu_devices` to the number of usable cores. It does so only while JAX's backend has
-  not started and the user has chosen no count (XLA_FLAGS' --xla_force_host_platform_device_count,
-  jax_num_cpu_devices / JAX_NUM_CPU_DEVICES, or JAX_PLATFORMS without "cpu").
+  `jax_num_cpu_devices` to the number of usable cores: where JAX is not imported yet, through
+  the environment (JAX_NUM_CPU_DEVICES, which JAX reads when it is imported; `start_jax` takes
+  it back out once JAX has read it), else in JAX's config. It does so only while JAX's backend
+  has not started and the user has chosen no count (XLA_FLAGS'
+  --xla_force_host_platform_device_count, jax_num_cpu_devices / JAX_NUM_CPU_DEVICES, or
+  JAX_PLATFORMS without "cpu").
+- `start_jax()`: import JAX (jaxmvd's modules that use it are imported after it).
 - `one_core_warning()`: the line `train` warns with, once, when JAX started with one CPU device
   on a multi-core machine anyway (JAX was used before jaxmvd was imported).
 - `enable_compilation_cache(path=None)`: JAX's persistent compilation cache in a per-user folder
@@ -15,13 +19,15 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 from typing import Optional
 
-import jax
-
 NO_CACHE_VARIABLE = "JAXMVD_NO_COMPILE_CACHE"
 DEVICE_COUNT_FLAG = "xla_force_host_platform_device_count"
+DEVICE_COUNT_VARIABLE = "JAX_NUM_CPU_DEVICES"
+# The value use_all_cores put into the environment for JAX to read (None: it put none there).
+_set_in_environment: Optional[str] = None
 
 
 def cores() -> int:
@@ -36,18 +42,26 @@ def user_chose_devices() -> bool:
     """Whether the user set a CPU device count, or pointed JAX at platforms without the CPU."""
     if DEVICE_COUNT_FLAG in os.environ.get("XLA_FLAGS", ""):
         return True
-    if jax.config.jax_num_cpu_devices >= 0 or os.environ.get("JAX_NUM_CPU_DEVICES"):
+    jax = sys.modules.get("jax")
+    if _set_in_environment is None and (os.environ.get(DEVICE_COUNT_VARIABLE) or (
+            jax is not None and jax.config.jax_num_cpu_devices >= 0)):
         return True
-    platforms = os.environ.get("JAX_PLATFORMS") or jax.config.jax_platforms or ""
+    platforms = os.environ.get("JAX_PLATFORMS") or (jax and jax.config.jax_platforms) or ""
     return bool(platforms) and "cpu" not in platforms.lower().split(",")
 
 
 def use_all_cores() -> bool:
-    """Set jax_num_cpu_devices to the number of cores, if JAX's backend has not started and the
-    user chose no device count; True when it did."""
+    """Set jax_num_cpu_devices to the number of cores (in the environment where JAX is not
+    imported), if JAX's backend has not started and the user chose no device count; True when
+    it did."""
+    global _set_in_environment
     n = cores()
-    if n <= 1 or user_chose_devices():
-        return False
+    if n <= 1 or _set_in_environment is not None or user_chose_devices():
+        return _set_in_environment is not None
+    jax = sys.modules.get("jax")
+    if jax is None:
+        _set_in_environment = os.environ[DEVICE_COUNT_VARIABLE] = str(n)
+        return True
     try:
         jax.config.update("jax_num_cpu_devices", n)
     except Exception:  # the backend has started: it keeps the devices it has
@@ -55,9 +69,23 @@ def use_all_cores() -> bool:
     return True
 
 
+def start_jax():
+    """Import JAX, which reads the device count `use_all_cores` put into the environment; the
+    variable is then taken back out, so that a child process chooses its own. Returns jax."""
+    global _set_in_environment
+    import jax
+
+    if _set_in_environment is not None:
+        if os.environ.get(DEVICE_COUNT_VARIABLE) == _set_in_environment:
+            del os.environ[DEVICE_COUNT_VARIABLE]
+        _set_in_environment = None
+    return jax
+
+
 def one_core_warning() -> Optional[str]:
     """A one-line warning if the trainer is about to use one CPU device of several cores
     without the user having asked for that; else None."""
+    jax = start_jax()
     n = cores()
     devices = jax.devices()
     if n <= 1 or len(devices) != 1 or devices[0].platform != "cpu" or user_chose_devices():
@@ -81,6 +109,7 @@ def enable_compilation_cache(path=None) -> Path:
     """Turn on JAX's persistent compilation cache in `path` (default `default_cache_dir()`), so
     that later processes load what this one compiles instead of compiling it again. Every
     executable is cached, however quick its compile. Returns the folder."""
+    jax = start_jax()
     from jax.experimental.compilation_cache import compilation_cache as cc
 
     path = Path(path) if path is not None else default_cache_dir()
@@ -95,5 +124,5 @@ def enable_compilation_cache(path=None) -> Path:
     return path
 
 
-__all__ = ["use_all_cores", "one_core_warning", "enable_compilation_cache", "default_cache_dir",
+__all__ = ["use_all_cores", "start_jax", "one_core_warning", "enable_compilation_cache", "default_cache_dir",
            "cores"]

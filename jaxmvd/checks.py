@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import math
+import sys
 
-import jax
+
+def is_tracer(value) -> bool:
+    """Whether value is a JAX tracer (never, where JAX is not imported)."""
+    jax = sys.modules.get("jax")
+    return jax is not None and isinstance(value, jax.core.Tracer)
 
 
 def check_int(name, value, lo):
@@ -13,7 +18,7 @@ def check_int(name, value, lo):
 
 
 def check_real(name, value, lo=None, hi=None, lo_open=True):
-    if isinstance(value, jax.core.Tracer):
+    if is_tracer(value):
         return
     try:
         x = float(value)
@@ -36,4 +41,4 @@ def same_value(value, default) -> bool:
         return value == default
 
 
-__all__ = ["check_int", "check_real", "same_value"]
+__all__ = ["is_tracer", "check_int", "check_real", "same_value"]

@@ -36,8 +36,6 @@ import sys
 import threading
 from typing import Optional
 
-import numpy as np
-
 DEFAULT_TIMEOUT = 60        # seconds to wait for the coordinator (explicit address)
 DEFAULT_AUTO_TIMEOUT = 300  # ... when a cluster (SLURM, Open MPI) names it: JAX's own default
 EXIT_NO_COORDINATOR = 1
@@ -198,6 +196,8 @@ def _put_leaf(x, sharding):
     if jax.dtypes.issubdtype(getattr(x, "dtype", None), jax.dtypes.prng_key):
         data = _put_leaf(jax.random.key_data(x), sharding)   # typed keys: their bits
         return jax.random.wrap_key_data(data, impl=jax.random.key_impl(x))
+    import numpy as np
+
     host = np.asarray(x)
     return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
 
@@ -206,6 +206,7 @@ def fetch(tree):
     """jax.Arrays -> NumPy arrays, each complete on every process (an all-gather for the ones
     sharded over several processes; `np.asarray` for the others)."""
     import jax
+    import numpy as np
 
     def one(x):
         if isinstance(x, jax.Array) and not x.is_fully_addressable:
@@ -221,6 +222,7 @@ def combine_timings(timings: dict, sharding) -> dict:
     (the CPU of every process). With one process (a fully addressable sharding: also a
     process that computed on its own devices alone) the dict as it is."""
     import jax
+    import numpy as np
 
     if sharding.is_fully_addressable:
         return timings

@@ -42,6 +42,8 @@ from typing import Any, Callable, Optional
 import jax
 import jax.numpy as jnp
 
+from jaxmvd.fields import check_built_in, check_estimator
+
 
 # ----------------------------------------------------------------------------------------------
 # The pieces: noise, branch actions, signals
@@ -255,13 +257,19 @@ register(Estimator(
     pathwise=True))
 
 ESTIMATORS = tuple(REGISTRY)
+check_built_in("estimator", ESTIMATORS)
 MVD_KINDS = tuple(k for k, e in REGISTRY.items() if e.has_branches)
 SF_KINDS = tuple(k for k, e in REGISTRY.items() if not e.values_other_actions)
 
 
+def names() -> tuple:
+    """The estimators' names, in registration order (with any registered at run time)."""
+    return tuple(REGISTRY)
+
+
 def check_kind(kind: str) -> None:
-    if kind not in REGISTRY:
-        raise ValueError(f"unknown estimator {kind!r}; allowed: {', '.join(REGISTRY)}")
+    """A one-line ValueError unless `kind` is registered (`jaxmvd.fields.check_estimator`)."""
+    check_estimator(kind)
 
 
 def values_other_actions(kind) -> bool:

@@ -28,9 +28,8 @@ from __future__ import annotations
 import sys
 
 from jaxmvd.cli import (UsageError, check_args, check_out, check_sweep_config, command_parser,
-                        default_out, max_weight_bytes, run_command, start_command, sweep_plan,
-                        sweep_table, train_sweep, usage_exit)
-from jaxmvd.output import write_sweep
+                        default_out, max_weight_bytes, parse_command, run_command,
+                        start_library, sweep_plan, sweep_table, usage_exit)
 
 
 def build_parser():
@@ -44,10 +43,17 @@ def build_parser():
 
 
 def main(argv=None) -> int:
-    args, prog = start_command(build_parser, argv)
+    args, prog = parse_command(build_parser, argv)
     command = prog.split() + list(sys.argv[1:] if argv is None else argv)
     try:
-        check_args(args)
+        check_args(args)   # the flags alone, before JAX is imported
+    except UsageError as err:
+        return usage_exit(prog, err)
+    start_library(args)
+    from jaxmvd.cli import train_sweep
+    from jaxmvd.output import write_sweep
+
+    try:
         cfg, axes, point_config = sweep_plan(args)
         axes = check_sweep_config(cfg, axes, point_config, args)
         out = check_out(args.out or default_out("sweep", "+".join(axes["env"]),

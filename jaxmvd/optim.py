@@ -11,10 +11,13 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from jaxmvd.fields import check_built_in
+
 # name -> (the transformation's constructor, its state's floats per parameter: the memory check)
 REGISTRY = {"sgd": (optax.identity, 0), "adam": (optax.scale_by_adam, 2),
             "rmsprop": (optax.scale_by_rms, 1)}
 STATE_PER_PARAM = {name: per for name, (_, per) in REGISTRY.items()}
+check_built_in("optimizer", REGISTRY)
 
 
 def names() -> tuple:

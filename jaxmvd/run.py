@@ -21,10 +21,9 @@ from __future__ import annotations
 import sys
 
 from jaxmvd.cli import (UsageError, check_args, check_config, check_out, command_parser,
-                        default_out, make_config, max_weight_bytes, run_command, run_table,
-                        start_command, train_cells, usage_exit)
-from jaxmvd.config import Config
-from jaxmvd.output import write_run
+                        default_out, make_config, max_weight_bytes, parse_command, run_command,
+                        run_table, start_library, usage_exit)
+from jaxmvd.fields import ConfigFields
 
 
 def build_parser():
@@ -41,10 +40,17 @@ def build_parser():
 
 
 def main(argv=None) -> int:
-    args, prog = start_command(build_parser, argv)
-    kinds = args.estimator or (Config().estimator,)
+    args, prog = parse_command(build_parser, argv)
+    kinds = args.estimator or (ConfigFields().estimator,)
     try:
-        check_args(args)
+        check_args(args)   # the flags alone, before JAX is imported
+    except UsageError as err:
+        return usage_exit(prog, err)
+    start_library(args)
+    from jaxmvd.cli import train_cells
+    from jaxmvd.output import write_run
+
+    try:
         cfgs = [make_config(args, estimator=k) for k in kinds]
         for cfg in cfgs:
             check_config(cfg, args)

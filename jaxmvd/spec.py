@@ -17,9 +17,8 @@ import numpy as np
 
 from jaxmvd import estimators as est
 from jaxmvd import optim, parametrisations
+from jaxmvd.fields import MAX_WEIGHT_BYTES
 
-# The most the runs' float32 weights (and optimiser states) may take by default.
-MAX_WEIGHT_BYTES = 8 * 2**30
 # The most env steps per episode that q_source "rollout" with branch_horizon None may take
 # (2 D branches from each of the T steps, each to the episode's end: about 2 D T^2).
 MAX_ROLLOUT_STEPS = 2**22

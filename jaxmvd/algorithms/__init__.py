@@ -19,10 +19,12 @@ from jaxmvd.algorithms.a2c import A2C
 from jaxmvd.algorithms.base import MemoryPart, Runner, fields_of_others, get, names, register
 from jaxmvd.algorithms.fast_ac import FastAC
 from jaxmvd.algorithms.general_ac import GeneralAC
+from jaxmvd.fields import check_built_in
 from jaxmvd.spec import env_spec
 
 register("ac", GeneralAC)
 register("a2c", A2C)
+check_built_in("algorithm", names())
 
 
 def make_runner(cfg, env) -> Runner:

@@ -11,14 +11,17 @@ every other `python -m jaxmvd.*` command), one job per module:
 - `launch`: starting a command, joining the processes, the output folder, exit statuses.
 
 Each command is a thin module over this package; no command imports another. Nothing here
-imports matplotlib.
+imports matplotlib. `flags`, `configs`, `tables` and `launch` import no JAX: a command parses
+and checks its flags with them first; `progress`'s names (which train) are imported from it on
+first use (PEP 562).
 """
 from __future__ import annotations
 
 from jaxmvd.cli.configs import (DEFAULT_PRESET, check_args, check_config, check_distributed_args,
-                                check_out, check_sweep_config, default_out, given_fields,
-                                make_config, max_weight_bytes, memory_error, preset_config,
-                                resolve_preset, static_fields, sweep_plan, usage_error)
+                                check_field_values, check_out, check_sweep_config, default_out,
+                                given_fields, make_config, max_weight_bytes, memory_error,
+                                preset_config, resolve_preset, static_fields, sweep_plan,
+                                usage_error)
 from jaxmvd.cli.flags import (EXIT_ERROR, EXIT_INTERRUPTED, EXIT_USAGE, FLAG_NAMES,
                               TARGET_CHUNKS, Parser, UsageError, add_common_flags,
                               add_compile_cache_flag, add_config_flags, add_distributed_flags,
@@ -27,18 +30,28 @@ from jaxmvd.cli.flags import (EXIT_ERROR, EXIT_INTERRUPTED, EXIT_USAGE, FLAG_NAM
                               parse_estimators, parse_float, parse_gib, parse_hidden,
                               parse_hidden_list, parse_int, show)
 from jaxmvd.cli.launch import (distributed_exit, interrupted_exit, join_processes,
-                               leave_processes, run_command, shown_command, start_command,
-                               usage_exit, use_compile_cache)
-from jaxmvd.cli.progress import (PROGRESS_SECONDS, Progress, SweepProgress, auto_chunk,
-                                 cell_label, fmt_seconds, info_stream, quiet_nan_statistics,
-                                 report_diverged, stop_at_next_chunk, terminate_as_interrupt,
-                                 train_cells, train_sweep)
+                               leave_processes, parse_command, run_command, shown_command,
+                               start_command, start_library, usage_exit, use_compile_cache)
 from jaxmvd.cli.tables import (NO_CI, NO_CI_NOTE, ci_text, fmt_reward, run_table, run_widths,
                                show_value, sweep_table, table_header, table_line)
 
 # The preset names --preset offers (`jaxmvd.config.PRESETS` is the registry).
-from jaxmvd.config import PRESETS as _PRESETS  # noqa: E402
+from jaxmvd.fields import PRESET_METHODS as _PRESET_METHODS  # noqa: E402
 
-PRESETS = tuple(_PRESETS)
+PRESETS = tuple(_PRESET_METHODS)
 
-__all__ = [name for name in dir() if not name.startswith("_") and name != "annotations"]
+# jaxmvd.cli.progress's names, imported on first use (it imports the trainer, hence JAX)
+_PROGRESS = ("PROGRESS_SECONDS", "Progress", "SweepProgress", "auto_chunk", "cell_label",
+             "fmt_seconds", "info_stream", "quiet_nan_statistics", "report_diverged",
+             "stop_at_next_chunk", "terminate_as_interrupt", "train_cells", "train_sweep")
+
+
+def __getattr__(name):
+    if name in _PROGRESS:
+        from jaxmvd.cli import progress
+        return getattr(progress, name)
+    raise AttributeError(f"module 'jaxmvd.cli' has no attribute {name!r}")
+
+
+__all__ = sorted({name for name in dir() if not name.startswith("_") and name != "annotations"}
+                 | set(_PROGRESS))

@@ -1,5 +1,8 @@
 """From flags to Configs: the presets, one cell's config, a sweep's plan, and every check that
-runs before anything compiles, each failure a `UsageError` naming the flag."""
+runs before anything compiles, each failure a `UsageError` naming the flag.
+
+`check_args` needs nothing but the flags (`jaxmvd.fields`) and runs before JAX is imported; the
+functions that build a `Config` or check it against its env import the library when called."""
 from __future__ import annotations
 
 import dataclasses
@@ -9,13 +12,14 @@ import re
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from jaxmvd.cli.flags import UsageError, flag_of, one_line
-from jaxmvd.config import MAX_WEIGHT_BYTES, PRESETS, Config
 from jaxmvd.distributed import parse_address
-from jaxmvd.spec import WeightMemoryError
-from jaxmvd.sweeps import check_sweep
-from jaxmvd.trainer import check
+from jaxmvd.fields import CHECKED, MAX_WEIGHT_BYTES, PRESET_METHODS, ConfigFields, check_value
+
+if TYPE_CHECKING:
+    from jaxmvd.config import Config
 
 
 DEFAULT_PRESET = "paper"
@@ -31,6 +35,8 @@ def preset_config(preset: str, **fields) -> Config:
     """The Config a --preset (`jaxmvd.config.PRESETS`) makes of the given fields (env and
     estimator among them): every command builds its cells here, so one preset means one config
     everywhere."""
+    from jaxmvd.config import PRESETS
+
     return PRESETS[preset](**fields)
 
 
@@ -41,31 +47,47 @@ def resolve_preset(args) -> str:
     if args.preset is None:
         algorithm = getattr(args, "algorithm", None)
         algorithms = algorithm if isinstance(algorithm, tuple) else (algorithm,)
-        named = [a for a in algorithms if a in PRESETS]
+        named = [a for a in algorithms if a in PRESET_METHODS]
         args.preset = named[0] if named else DEFAULT_PRESET
     return args.preset
 
 
 def given_fields(args, exclude=()) -> dict:
     """The Config fields set on the command line (less `exclude`)."""
-    return {f.name: getattr(args, f.name) for f in dataclasses.fields(Config)
+    return {f.name: getattr(args, f.name) for f in dataclasses.fields(ConfigFields)
             if f.name not in exclude and getattr(args, f.name, None) is not None}
 
 
 def make_config(args, env=None, estimator=None) -> Config:
     """The Config of one cell: the preset, overridden by the flags that were given."""
     given = given_fields(args)
-    given["env"] = env or given.get("env") or Config().env
-    given["estimator"] = estimator or Config().estimator
+    given["env"] = env or given.get("env") or ConfigFields().env
+    given["estimator"] = estimator or ConfigFields().estimator
     return preset_config(resolve_preset(args), **given)
 
 
 def check_args(args) -> None:
+    """The checks of the flags alone (no JAX): --seed, --chunk-epochs, the multi-process flags,
+    and each Config flag's value (`check_field_values`)."""
     if not 0 <= args.seed < 2**32:
         raise UsageError("--seed", f"seed={args.seed} must be an integer in [0, 2**32)")
     if args.chunk_epochs is not None and args.chunk_epochs < 1:
         raise UsageError("--chunk-epochs", f"chunk_epochs={args.chunk_epochs} must be >= 1")
     check_distributed_args(args)
+    check_field_values(args)
+
+
+def check_field_values(args) -> None:
+    """Each value given to a Config flag (every item of a sweep's comma list) within what its
+    field allows whatever the others are (`jaxmvd.fields.check_value`: ranges, booleans); the
+    checks that need the whole config or its env run later (`check_config`)."""
+    for name, value in given_fields(args).items():
+        if name in CHECKED:
+            for item in value if isinstance(value, tuple) else (value,):
+                try:
+                    check_value(name, item)
+                except ValueError as err:
+                    raise usage_error(err) from None
 
 
 def check_distributed_args(args) -> None:
@@ -110,6 +132,9 @@ def check_distributed_args(args) -> None:
 def check_config(cfg: Config, args=None) -> None:
     """cfg.validate() and the trainer's set-up checks (memory within --max-memory), as a
     UsageError naming the flag."""
+    from jaxmvd.spec import WeightMemoryError
+    from jaxmvd.trainer import check
+
     try:
         check(cfg, max_weight_bytes=max_weight_bytes(args))
     except WeightMemoryError as err:
@@ -138,7 +163,7 @@ def memory_error(err, args=None, points: int = 1) -> UsageError:
 def usage_error(err: ValueError) -> UsageError:
     """A library ValueError as a UsageError naming the flag of the first Config field it names."""
     message = one_line(err)
-    names = [f.name for f in dataclasses.fields(Config)]
+    names = [f.name for f in dataclasses.fields(ConfigFields)]
     hits = [(m.start(), n) for n in names
             if (m := re.search(rf"(?<![\w-]){re.escape(n)}(?![\w-])", message))]
     return UsageError(flag_of(min(hits)[1]) if hits else "", message)
@@ -171,7 +196,7 @@ def default_out(*parts) -> Path:
 # Sweeps: comma lists of values as the axes of jaxmvd.sweep
 # ----------------------------------------------------------------------------------------------
 def static_fields() -> tuple:
-    return tuple(f.name for f in dataclasses.fields(Config) if f.metadata.get("static"))
+    return tuple(f.name for f in dataclasses.fields(ConfigFields) if f.metadata.get("static"))
 
 
 def sweep_plan(args):
@@ -186,9 +211,9 @@ def sweep_plan(args):
     lists = given_fields(args)
     single = {k: v[0] for k, v in lists.items() if len(v) == 1 and k not in ("env", "estimator")}
     envs_ = tuple(preset_config(args.preset, env=e).env
-                  for e in lists.get("env", (Config().env,)))
-    axes = dict(env=envs_, estimator=lists.get("estimator", (Config().estimator,)))
-    axes.update({f.name: lists[f.name] for f in dataclasses.fields(Config)
+                  for e in lists.get("env", (ConfigFields().env,)))
+    axes = dict(env=envs_, estimator=lists.get("estimator", (ConfigFields().estimator,)))
+    axes.update({f.name: lists[f.name] for f in dataclasses.fields(ConfigFields)
                  if f.name in lists and len(lists[f.name]) > 1 and f.name not in axes})
 
     def point_config(values: dict) -> Config:
@@ -202,6 +227,9 @@ def sweep_plan(args):
 def check_sweep_config(cfg: Config, axes: dict, point_config=None, args=None) -> dict:
     """jaxmvd.sweeps.check_sweep (every point's config, env and memory within --max-memory), as
     a UsageError."""
+    from jaxmvd.spec import WeightMemoryError
+    from jaxmvd.sweeps import check_sweep
+
     try:
         return check_sweep(cfg, point_config=point_config,
                            max_weight_bytes=max_weight_bytes(args), **axes)

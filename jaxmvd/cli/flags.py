@@ -1,7 +1,8 @@
 """The flags: one per `Config` field (its help from the field's metadata, its choices from the
 registries when the parser is built), the commands' shared flags, and the value parsers.
 
-A bad flag or value is one line on stderr and exit status 2 (`Parser`, `UsageError`).
+A bad flag or value is one line on stderr and exit status 2 (`Parser`, `UsageError`). Nothing
+here imports JAX: the flags are parsed and checked before it is (`jaxmvd.fields`).
 """
 from __future__ import annotations
 
@@ -11,12 +12,10 @@ import math
 import typing
 
 import envs
-from jaxmvd import algorithms, optim, parametrisations
 from jaxmvd.backend import NO_CACHE_VARIABLE, default_cache_dir
-from jaxmvd.config import (ACTIVATIONS, BRANCH_STATES, MAX_WEIGHT_BYTES, PRESETS, PROBES,
-                           Q_SOURCES, SIGMA_SCHEDULES, Config)
 from jaxmvd.distributed import DEFAULT_AUTO_TIMEOUT, DEFAULT_TIMEOUT
-from jaxmvd.estimators import check_kind
+from jaxmvd.fields import (BRANCH_STATES, MAX_WEIGHT_BYTES, PRESET_METHODS, PROBES, Q_SOURCES,
+                           SIGMA_SCHEDULES, ConfigFields, check_estimator, registered)
 
 
 # Flags whose name is not the field's name with dashes.
@@ -50,11 +49,11 @@ def flag_of(name: str) -> str:
 def choices() -> dict:
     """The str fields with a fixed set of values: the flag offers exactly these. Read from the
     registries when called, so that an algorithm registered at run time is offered."""
-    shapes = parametrisations.names()
-    optimisers = optim.names()
+    shapes = registered("parametrisation")
+    optimisers = registered("optimizer")
     return {"sigma_schedule": SIGMA_SCHEDULES, "mvd_branch_state": BRANCH_STATES,
-            "probe": PROBES, "q_source": Q_SOURCES, "algorithm": algorithms.names(),
-            "policy": shapes, "critic": shapes, "activation": ACTIVATIONS,
+            "probe": PROBES, "q_source": Q_SOURCES, "algorithm": registered("algorithm"),
+            "policy": shapes, "critic": shapes, "activation": registered("activation"),
             "actor_optimizer": optimisers, "critic_optimizer": optimisers}
 
 
@@ -95,7 +94,7 @@ def optional(parse):
 
 def parse_estimator(text: str) -> str:
     try:
-        check_kind(text)
+        check_estimator(text)
     except ValueError as err:
         raise argparse.ArgumentTypeError(f"{err} or none") from None
     return text
@@ -105,7 +104,7 @@ def parse_estimators(text: str) -> tuple:
     kinds = tuple(k.strip() for k in text.split(","))
     for k in kinds:
         try:
-            check_kind(k)
+            check_estimator(k)
         except ValueError as err:
             raise argparse.ArgumentTypeError(f"{err} (or a comma list such as sf,mvd)") from None
     if len(set(kinds)) != len(kinds):
@@ -227,12 +226,12 @@ def _single_flag(f, base, optional_, fixed: dict) -> dict:
 def add_config_flags(parser: argparse.ArgumentParser, exclude=(), lists: bool = False) -> None:
     """A flag for every Config field (all default None: 'take the preset's value'). lists: every
     flag takes a comma list of values (a tuple), booleans as true/false (for sweeps)."""
-    hints = typing.get_type_hints(Config)
-    paper, plain = Config.paper(), Config()
+    hints = typing.get_type_hints(ConfigFields)
+    paper, plain = ConfigFields.paper(), ConfigFields()
     fixed = choices()
     group = parser.add_argument_group("configuration (one flag per Config field" +
                                       ("; a comma list of values sweeps it)" if lists else ")"))
-    for f in dataclasses.fields(Config):
+    for f in dataclasses.fields(ConfigFields):
         if f.name in exclude:
             continue
         hint = hints[f.name]
@@ -250,7 +249,7 @@ def add_config_flags(parser: argparse.ArgumentParser, exclude=(), lists: bool = 
 
 
 def add_common_flags(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--preset", choices=tuple(PRESETS), default=None,
+    parser.add_argument("--preset", choices=tuple(PRESET_METHODS), default=None,
                         help="defaults for the flags not given: the paper's Table 2 settings "
                              "(Config.paper), the authors' public code with its slips "
                              "(Config.authors_code), the batched actor-critic's usual settings "

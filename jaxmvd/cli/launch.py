@@ -1,6 +1,7 @@
-"""Starting a command and ending it: parse the flags, the compilation cache, joining the
-processes of a multi-process launch (only process 0 speaks and writes), the output folder
-written whole or not at all, and the exit statuses."""
+"""Starting a command and ending it: parse the flags (and check them: `parse_command`, before
+JAX is imported), start JAX and the compilation cache (`start_command`), join the processes
+of a multi-process launch (only process 0 speaks and writes), the output folder written whole
+or not at all, and the exit statuses."""
 from __future__ import annotations
 
 import os
@@ -9,8 +10,6 @@ import sys
 from jaxmvd import backend, distributed
 from jaxmvd.cli.configs import resolve_preset
 from jaxmvd.cli.flags import EXIT_ERROR, EXIT_INTERRUPTED, EXIT_USAGE, UsageError, one_line
-from jaxmvd.cli.progress import quiet_nan_statistics, terminate_as_interrupt
-from jaxmvd.output import atomic_folder
 
 
 def usage_exit(prog: str, err: UsageError) -> int:
@@ -41,17 +40,35 @@ def use_compile_cache(args) -> None:
         print(f"warning: no compilation cache ({one_line(err)})", file=sys.stderr)
 
 
-def start_command(build, argv):
-    """What every command does first: parse argv with the parser `build()` makes, quiet the NaN
-    statistics warnings, turn on the persistent compilation cache. (One CPU device per core is
-    `import jaxmvd`'s doing: `jaxmvd.backend.use_all_cores`.) Returns (args, prog)."""
+def parse_command(build, argv):
+    """What every command does first, before JAX is imported: parse argv with the parser
+    `build()` makes (a bad flag: one line on stderr, SystemExit(2)) and resolve --preset. The
+    command then runs `check_args` (and its own checks of the flags) before `start_library`.
+    Returns (args, prog)."""
     parser = build()
     args = parser.parse_args(argv)
     if hasattr(args, "preset"):
         resolve_preset(args)
+    return args, parser.prog
+
+
+def start_library(args) -> None:
+    """Once the flags are checked: import JAX (one CPU device per core where the user chose no
+    count: `jaxmvd.backend`), quiet the NaN statistics warnings and turn on the persistent
+    compilation cache (unless --no-compile-cache)."""
+    backend.start_jax()
+    from jaxmvd.cli.progress import quiet_nan_statistics
+
     quiet_nan_statistics()
     use_compile_cache(args)
-    return args, parser.prog
+
+
+def start_command(build, argv):
+    """`parse_command` then `start_library`, for a command that checks its flags after JAX is
+    imported. Returns (args, prog)."""
+    args, prog = parse_command(build, argv)
+    start_library(args)
+    return args, prog
 
 
 def shown_command(prog: str, argv=None) -> list:
@@ -121,6 +138,9 @@ def run_command(args, prog: str, out, work, write):
         main = join_processes(args, prog)
     except distributed.DistributedError as err:
         return distributed_exit(prog, err), None, False
+    from jaxmvd.cli.progress import terminate_as_interrupt
+    from jaxmvd.output import atomic_folder
+
     try:
         with terminate_as_interrupt():
             result = work()

@@ -22,12 +22,15 @@ import dataclasses
 import jax
 
 from jaxmvd.checks import same_value
+from jaxmvd.fields import check_built_in
 
 from jaxmvd.parametrisations import linear, mlp, quadratic, rbf
 from jaxmvd.parametrisations.base import Parametrisation
 from jaxmvd.parametrisations.mlp import ACTIVATIONS
 
 REGISTRY = {"rbf": rbf, "linear": linear, "mlp": mlp, "quadratic": quadratic}
+check_built_in("parametrisation", REGISTRY)
+check_built_in("activation", ACTIVATIONS)
 # "rbf" holds rbf_per_dim ** obs_dim weights per output; beyond this many it is refused.
 MAX_RBF_FEATURES = 10**6
 
