@@ -35,21 +35,24 @@ MAX_WEIGHT_BYTES = 8 * 2**30
 PRESET_METHODS = {"paper": "paper", "authors": "authors_code", "a2c": "a2c", "lqr": "lqr",
                   "none": None}
 
-# registry -> (its module, the built-in names)
-_REGISTRIES = {"estimator": ("jaxmvd.estimators", ESTIMATORS),
-               "algorithm": ("jaxmvd.algorithms.base", ALGORITHMS),
-               "parametrisation": ("jaxmvd.parametrisations", PARAMETRISATIONS),
-               "optimizer": ("jaxmvd.optim", OPTIMIZERS),
-               "activation": ("jaxmvd.parametrisations.mlp", ACTIVATIONS)}
+# registry -> (its module, the attribute there that lists its names, the built-in names)
+_REGISTRIES = {"estimator": ("jaxmvd.estimators", "names", ESTIMATORS),
+               "algorithm": ("jaxmvd.algorithms", "names", ALGORITHMS),
+               "parametrisation": ("jaxmvd.parametrisations", "names", PARAMETRISATIONS),
+               "optimizer": ("jaxmvd.optim", "names", OPTIMIZERS),
+               "activation": ("jaxmvd.parametrisations.mlp", "ACTIVATIONS", ACTIVATIONS),
+               "preset": ("jaxmvd.config", "PRESETS", tuple(PRESET_METHODS))}
 
 
 def registered(registry: str) -> tuple:
     """The names in `registry` ("estimator", "algorithm", "parametrisation", "optimizer",
-    "activation"): the loaded registry's (with what was registered at run time), else its
-    built-in names, without importing it."""
-    module, built_in = _REGISTRIES[registry]
-    loaded = sys.modules.get(module)
-    return tuple(loaded.names()) if loaded is not None and hasattr(loaded, "names") else built_in
+    "activation", "preset"): the registry's own where its module is loaded (with what was
+    registered at run time), else its built-in names, without importing it."""
+    module, attr, built_in = _REGISTRIES[registry]
+    names = getattr(sys.modules.get(module), attr, None)
+    if names is None:
+        return built_in
+    return tuple(names() if callable(names) else names)
 
 
 def check_estimator(kind) -> None:
@@ -62,7 +65,7 @@ def check_estimator(kind) -> None:
 def check_built_in(registry: str, names) -> None:
     """What a registry module runs once it has registered its built-ins: they must be this
     module's names for it, in order (the command line offers those before the module loads)."""
-    built_in = _REGISTRIES[registry][1]
+    built_in = _REGISTRIES[registry][2]
     if tuple(names) != built_in:
         raise ImportError(f"the built-in {registry} names {tuple(names)} differ from "
                           f"jaxmvd.fields' {built_in}: change both")

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 from jaxmvd.cli.flags import UsageError, flag_of, one_line
 from jaxmvd.distributed import parse_address
-from jaxmvd.fields import CHECKED, MAX_WEIGHT_BYTES, PRESET_METHODS, ConfigFields, check_value
+from jaxmvd.fields import CHECKED, MAX_WEIGHT_BYTES, ConfigFields, check_value, registered
 
 if TYPE_CHECKING:
     from jaxmvd.config import Config
@@ -47,7 +47,8 @@ def resolve_preset(args) -> str:
     if args.preset is None:
         algorithm = getattr(args, "algorithm", None)
         algorithms = algorithm if isinstance(algorithm, tuple) else (algorithm,)
-        named = [a for a in algorithms if a in PRESET_METHODS]
+        presets = registered("preset")
+        named = [a for a in algorithms if a in presets]
         args.preset = named[0] if named else DEFAULT_PRESET
     return args.preset
 

@@ -14,7 +14,7 @@ import typing
 import envs
 from jaxmvd.backend import NO_CACHE_VARIABLE, default_cache_dir
 from jaxmvd.distributed import DEFAULT_AUTO_TIMEOUT, DEFAULT_TIMEOUT
-from jaxmvd.fields import (BRANCH_STATES, MAX_WEIGHT_BYTES, PRESET_METHODS, PROBES, Q_SOURCES,
+from jaxmvd.fields import (BRANCH_STATES, MAX_WEIGHT_BYTES, PROBES, Q_SOURCES,
                            SIGMA_SCHEDULES, ConfigFields, check_estimator, registered)
 
 
@@ -249,7 +249,7 @@ def add_config_flags(parser: argparse.ArgumentParser, exclude=(), lists: bool = 
 
 
 def add_common_flags(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--preset", choices=tuple(PRESET_METHODS), default=None,
+    parser.add_argument("--preset", choices=registered("preset"), default=None,
                         help="defaults for the flags not given: the paper's Table 2 settings "
                              "(Config.paper), the authors' public code with its slips "
                              "(Config.authors_code), the batched actor-critic's usual settings "
