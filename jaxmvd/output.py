@@ -18,7 +18,10 @@ with one environment's results (one `Result` per estimator):
 - summary.json: `Result.summary()` (reward_mean, reward_ci95, cpu_seconds_per_epoch,
   wall_seconds, compile_seconds, diverged_runs, ...), NaN written as null; with several
   estimators, {estimator: summary}.
-- returns.png, grad_variance.png, grad_snr.png: `jaxmvd.plots`; where sigma is learned,
+  Where the variance probe was off (grad_variance_samples=0) its arrays (`VARIANCE_FIELDS`
+  of `jaxmvd.result`) are None and left out, and summary.json says "variance_probe": "off".
+- returns.png, grad_variance.png, grad_snr.png (the last two only where the variance probe
+  ran): `jaxmvd.plots`; where sigma is learned,
   returns.png has the learned sigma per epoch in a second panel beside the returns, and
   sigma_grad_variance.png; where an MVD signal leaves c out (mvd_constant=False),
   unbiased_grad_variance.png; where the env has an exact gradient (the LQRs with the linear
@@ -184,8 +187,9 @@ def write_run(folder, results: Sequence, *, seed: int, command=None) -> None:
     plots.plot_returns(results, folder / "returns.png")
     if plots.has_env_steps(results):  # a2c: against the simulation budget as well
         plots.plot_returns(results, folder / "returns_env_steps.png", env_steps=True)
-    plots.plot_grad_variance(results, folder / "grad_variance.png")
-    if any(plots.learns_sigma(r) for r in results):
+    if any(r.grad_variance is not None for r in results):   # else the probe was off
+        plots.plot_grad_variance(results, folder / "grad_variance.png")
+    if any(r.sigma_grad_variance is not None for r in results):
         plots.plot_sigma_grad_variance(results, folder / "sigma_grad_variance.png")
     if any(getattr(r, "grad_snr", None) is not None for r in results):
         plots.plot_grad_snr(results, folder / "grad_snr.png")

@@ -25,6 +25,10 @@ def within_bound(*arrays):
     return ok
 
 
+# the variance probe's Result fields (None where grad_variance_samples is 0: the probe off)
+VARIANCE_FIELDS = ("grad_variance", "grad_variance_per_action", "unbiased_grad_variance",
+                   "grad_snr", "sigma_grad_variance")
+PROBE_OFF_NOTE = "the variance probe was off (grad_variance_samples=0): no grad_variance"
 # the gradient-truth diagnostics' Result fields (None where the env has no exact gradient)
 TRUTH_FIELDS = ("grad_cosine", "grad_rel_error", "probe_cosine", "probe_rel_error",
                 "grad_snr_norm", "probe_noise_floor", "probe_bias", "grad_snr_unbiased",
@@ -41,7 +45,8 @@ class Result:
     nothing updated (Figures 2 and 4; the estimate is the actor's signal as the update uses it,
     so with mvd_constant=False it is Q+ - Q-, as the authors' code logs; with probe "mixed" the
     env is stepped from the previous episode's last state, as the authors' code does); after a
-    switch, that of the estimator in use. sigma: the policy's std at the start of each epoch (the schedule's
+    switch, that of the estimator in use; None where grad_variance_samples is 0 (the probe off),
+    as are every array of the probe's draws (`VARIANCE_FIELDS`). sigma: the policy's std at the start of each epoch (the schedule's
     value, or the learned sigma). sigma_grad_variance: with sigma_schedule="learn", the variance
     of as many estimates of dJ/dsigma (`gaussian_std_grad`, the unbiased d/dsigma, not the
     log-sigma step) at the same state and Q-hat as grad_variance; None when sigma is not
@@ -83,7 +88,7 @@ class Result:
     config: "Config"  # noqa: F821  (jaxmvd.config.Config; not imported: config imports this)
     returns: np.ndarray
     eval_returns: np.ndarray
-    grad_variance: np.ndarray
+    grad_variance: Optional[np.ndarray]
     actor_weights: np.ndarray
     critic_weights: np.ndarray
     diverged_epoch: np.ndarray
@@ -163,19 +168,26 @@ class Result:
             cpu_seconds=self.timings["cpu_seconds"],
             cpu_seconds_per_epoch=self.timings["cpu_seconds"] / epochs,
             cpu_seconds_per_run_epoch=self.timings["cpu_seconds"] / (epochs * runs),
-            grad_variance_median=median("grad_variance"),
         )
+        if self.grad_variance is not None:
+            out["grad_variance_median"] = median("grad_variance")
+        else:
+            out["variance_probe"] = "off"
+            notes.append(PROBE_OFF_NOTE)
         for name in ("grad_snr", "unbiased_grad_variance") + TRUTH_FIELDS:
             if getattr(self, name) is not None:
                 out[f"{name}_median"] = median(name)
         if self.env_steps is not None:  # a2c: the training's env steps, branches included
             out.update(algorithm=cfg.algorithm, env_steps=int(self.env_steps[0, 0, -1]))
-        if self.sigma_grad_variance is not None:  # sigma learned
+        probe_off_learned = (self.grad_variance is None and cfg.sigma_schedule == "learn"
+                             and self.sigma is not None)
+        if self.sigma_grad_variance is not None or probe_off_learned:  # sigma learned
             last_sigma = self.sigma[:, :, -1]   # (seed, repeat), or (..., D): their mean
             last_sigma = last_sigma.mean(axis=-1) if last_sigma.ndim == 3 else last_sigma
             final = per_unit(last_sigma[..., None], ok)[..., 0]
             out["sigma_last_epoch_mean"], out["sigma_last_epoch_ci95"] = map(float, t_ci95(final))
-            out["sigma_grad_variance_median"] = median("sigma_grad_variance")
+            if self.sigma_grad_variance is not None:
+                out["sigma_grad_variance_median"] = median("sigma_grad_variance")
         if notes:
             out["notes"] = "; ".join(notes)
         return out
@@ -186,4 +198,4 @@ def array_fields() -> tuple:
     return Result.array_fields()
 
 
-__all__ = ["Result", "TRUTH_FIELDS", "DIVERGENCE_BOUND", "within_bound", "array_fields"]
+__all__ = ["Result", "VARIANCE_FIELDS", "PROBE_OFF_NOTE", "TRUTH_FIELDS", "DIVERGENCE_BOUND", "within_bound", "array_fields"]

@@ -430,7 +430,7 @@ def assemble(cfg, axes, grid, results: dict, timings: dict) -> SweepResult:
         if all(p is None for p in parts.values()):  # e.g. sigma_grad_variance, sigma not learned
             continue
         # a point without it (sigma not learned, where another point learns it): NaN there
-        parts = {i: np.asarray(p) if p is not None else np.full(results[i].grad_variance.shape,
+        parts = {i: np.asarray(p) if p is not None else np.full(results[i].returns.shape,
                                                                  np.nan, np.float32)
                  for i, p in parts.items()}
         ndim = next(iter(parts.values())).ndim

@@ -319,9 +319,11 @@ def make_result(cfg: Config, outs: dict, theta, eta, timings: dict, runner,
     if per_epoch is not None:  # the same for every run (a2c: E T (1 + K H) per update)
         steps = np.arange(1, cfg.epochs + 1, dtype=np.float64) * per_epoch
         outs["env_steps"] = np.broadcast_to(steps, (s * r, cfg.epochs)).copy()
+    outs.setdefault("grad_variance", None)   # None: the variance probe was off
     return Result(
         config=cfg,
-        **{name: x.reshape((s, r) + x.shape[1:]) for name, x in outs.items()},
+        **{name: None if x is None else x.reshape((s, r) + x.shape[1:])
+           for name, x in outs.items()},
         actor_weights=np.asarray(theta).reshape(s, r, -1),
         critic_weights=np.asarray(eta).reshape(s, r, -1),
         diverged_epoch=np.where(bad.any(axis=1), bad.argmax(axis=1), -1).reshape(s, r),

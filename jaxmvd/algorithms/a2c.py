@@ -449,9 +449,12 @@ class A2C(Runner):
         sigma = sigma_of(start.log_sigma)
         k_probe, k_updates, k_eval = jax.random.split(jax.random.fold_in(run_key, i), 3)
         theta, eta = start.theta, start.eta
-        probe = jax.vmap(lambda s, k: shared.probe(self, cfg, nets, theta, eta, s, sigma, k))(
-            carry.envs.states, jax.random.split(k_probe, cfg.num_envs))
-        var, sigma_var, extra = jax.tree.map(lambda x: jnp.mean(x, axis=0), probe)
+        probing = shared.probes_variance(cfg)
+        if probing:
+            probe = jax.vmap(lambda s, k: shared.probe(self, cfg, nets, theta, eta, s, sigma,
+                                                       k))(
+                carry.envs.states, jax.random.split(k_probe, cfg.num_envs))
+            var, sigma_var, extra = jax.tree.map(lambda x: jnp.mean(x, axis=0), probe)
 
         def one_update(c, u):
             params, envs, first_direction = c
@@ -473,15 +476,17 @@ class A2C(Runner):
         ret = jnp.sum(ended_sum) / jnp.maximum(jnp.sum(ended_count), 1.0)
         theta, eta, log_sigma = params.theta, params.eta, params.log_sigma
         eval_ret = shared.evaluate(self, nets[0], theta, k_eval)
-        out = dict(returns=ret, eval_returns=eval_ret, grad_variance=jnp.sum(var),
-                   grad_variance_per_action=var, finite=within_bound(ret, theta, eta),
-                   sigma=shared.shape_action(self, sigma), **extra)
+        out = dict(returns=ret, eval_returns=eval_ret, finite=within_bound(ret, theta, eta),
+                   sigma=shared.shape_action(self, sigma))
+        if probing:
+            out.update(grad_variance=jnp.sum(var), grad_variance_per_action=var, **extra)
         if self.truth:  # against the truth at the epoch's starting theta and sigma
             out["grad_cosine"] = diagnostics.cosine_similarity(
                 first, shared.true_gradient(self, cfg, start.theta, sigma))
         if learn:
-            out.update(finite=out["finite"] & within_bound(log_sigma),
-                       sigma_grad_variance=jnp.sum(sigma_var))
+            out.update(finite=out["finite"] & within_bound(log_sigma))
+            if probing:
+                out["sigma_grad_variance"] = jnp.sum(sigma_var)
         return Carry(params, envs), out
 
 

@@ -24,7 +24,7 @@ import numpy as np
 from jaxmvd import diagnostics
 from jaxmvd import estimators as est
 from jaxmvd.algorithms.base import Runner
-from jaxmvd.algorithms.shared import actor_scale
+from jaxmvd.algorithms.shared import actor_scale, probes_variance
 from jaxmvd.buffered import BufferedWeights
 from jaxmvd.features import RBF
 from jaxmvd.result import within_bound
@@ -316,19 +316,25 @@ class FastAC(Runner):
         origin = None                           # probe "frozen": the env stepped from s_0
         if cfg.probe == "mixed":                # from the previous episode's last state
             origin = jax.tree.map(lambda s0, s: jnp.where(i == 0, s0, s), state, carry.last)
-        grad_var, sigma_grad_var, probe_extra = self.probe(cfg, rbf, theta, eta, state, sigma,
-                                                           k_probe, origin)
+        probing = probes_variance(cfg)
+        if probing:
+            grad_var, sigma_grad_var, probe_extra = self.probe(cfg, rbf, theta, eta, state,
+                                                               sigma, k_probe, origin)
         theta, eta, sigma_end, ret, final = self.episode(cfg, rbf, sigma, theta, eta, state,
                                                          k_steps)
         eval_ret = self.evaluate(cfg, rbf, theta, k_eval)
         finite = within_bound(ret, theta, eta)
         # Named per-epoch outputs: each becomes a Result field of that name ("finite" becomes
         # diverged_epoch).
-        out = dict(returns=ret, eval_returns=eval_ret, grad_variance=grad_var, finite=finite,
-                   sigma=jnp.asarray(sigma, jnp.float32), **probe_extra)
+        out = dict(returns=ret, eval_returns=eval_ret, finite=finite,
+                   sigma=jnp.asarray(sigma, jnp.float32))
+        if probing:
+            out.update(grad_variance=grad_var, **probe_extra)
         if learn:
             log_sigma = jnp.log(sigma_end)
-            out.update(finite=finite & within_bound(log_sigma), sigma_grad_variance=sigma_grad_var)
+            out.update(finite=finite & within_bound(log_sigma))
+            if probing:
+                out["sigma_grad_variance"] = sigma_grad_var
         return Carry(theta, eta, log_sigma, final if cfg.probe == "mixed" else None), out
 
 

@@ -168,7 +168,7 @@ class GeneralAC(Runner):
         where the gradient truth runs, the truth probe's episodes (each its own State and
         summed direction, 2 P + 2 obs + 4 floats; P the policy's parameters)."""
         obs, d = shared.dims(env)
-        g = cfg.grad_variance_samples
+        g = cfg.grad_variance_samples   # 0: the probe is off, and holds nothing
         parts = super().memory_per_run(cfg, env) + [
             MemoryPart(f"the probe's grad_variance_samples={g} draws", 4 * g * (d + 2 * obs + 2),
                        ("grad_variance_samples",))]
@@ -475,8 +475,10 @@ class GeneralAC(Runner):
         origin = None
         if cfg.probe == "mixed":
             origin = jax.tree.map(lambda s0, s: jnp.where(i == 0, s0, s), state, carry.last)
-        var, sigma_var, extra = self.variance_probe(cfg, nets, theta, eta, state, sigma,
-                                                    k_probe, origin)
+        probing = shared.probes_variance(cfg)
+        if probing:
+            var, sigma_var, extra = self.variance_probe(cfg, nets, theta, eta, state, sigma,
+                                                        k_probe, origin)
         if self.truth:  # keys from a stream the variance probe's draws do not use
             truth, truth_out = self.truth_probe(cfg, nets, txs, start, sigma,
                                                 jax.random.fold_in(k_probe, TRUTH_STREAM))
@@ -484,16 +486,18 @@ class GeneralAC(Runner):
         params, ret, g_sum = end.params, end.ret, end.g_sum
         theta, eta = params.theta, params.eta
         eval_ret = shared.evaluate(self, nets[0], theta, k_eval)
-        out = dict(returns=ret, eval_returns=eval_ret, grad_variance=jnp.sum(var),
-                   grad_variance_per_action=var, finite=within_bound(ret, theta, eta),
-                   sigma=shared.shape_action(self, sigma), **extra)
+        out = dict(returns=ret, eval_returns=eval_ret, finite=within_bound(ret, theta, eta),
+                   sigma=shared.shape_action(self, sigma))
+        if probing:
+            out.update(grad_variance=jnp.sum(var), grad_variance_per_action=var, **extra)
         if self.truth:  # the training episode's summed direction against the truth
             out.update(truth_out, grad_cosine=diagnostics.cosine_similarity(g_sum, truth),
                        grad_rel_error=diagnostics.relative_error(g_sum, truth))
         if learn:
             log_sigma = params.log_sigma
-            out.update(finite=out["finite"] & within_bound(log_sigma),
-                       sigma_grad_variance=jnp.sum(sigma_var))
+            out.update(finite=out["finite"] & within_bound(log_sigma))
+            if probing:
+                out["sigma_grad_variance"] = jnp.sum(sigma_var)
         params = params._replace(log_sigma=log_sigma)
         return Carry(params, end.state if cfg.probe == "mixed" else None), out
 

@@ -128,6 +128,17 @@ def q_fn(run, cfg, value, state, t):
     return q
 
 
+# The Result arrays of the variance probe: absent (None in the Result) where it is off.
+VARIANCE_OUTPUTS = ("grad_variance", "grad_variance_per_action", "unbiased_grad_variance",
+                    "grad_snr", "sigma_grad_variance")
+
+
+def probes_variance(cfg) -> bool:
+    """Whether the per-epoch variance probe runs: grad_variance_samples >= 2 (0 turns it off,
+    e.g. for throughput runs; the truth probe, truth_samples, is another)."""
+    return cfg.grad_variance_samples > 0
+
+
 def probe(run, cfg, nets, theta, eta, state, sigma, key, origin=None, v=None, q_draw=None):
     """Per action coordinate, the variance (ddof=1) of grad_variance_samples estimates of
     dJ/dmu at `state` (and of dJ/dsigma when sigma is learned), nothing updated.
@@ -188,4 +199,4 @@ def evaluate(run, actor, theta, key):
 __all__ = ["Params", "INIT_STREAM", "Q_DRAW_STREAM", "dims", "critic_input", "timed_value_fn",
            "has_exact_gradient", "nets", "optimisers",
            "feature_count", "flat_weights", "initial_params", "shape_action", "actor_scale",
-           "value_fn", "q_fn", "probe", "linear_gain", "true_gradient", "evaluate"]
+           "value_fn", "q_fn", "VARIANCE_OUTPUTS", "probes_variance", "probe", "linear_gain", "true_gradient", "evaluate"]

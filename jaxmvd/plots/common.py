@@ -29,7 +29,14 @@ SWITCH_COLORS = ("tab:cyan", "tab:olive", "tab:brown", "tab:pink", "tab:gray")
 
 
 def learns_sigma(result) -> bool:
-    return getattr(result, "sigma_grad_variance", None) is not None
+    if getattr(result, "sigma_grad_variance", None) is not None:
+        return True
+    return probe_off(result) and getattr(result.config, "sigma_schedule", None) == "learn"
+
+
+def probe_off(result) -> bool:
+    """Whether the Result's variance probe was off (grad_variance_samples=0: its arrays None)."""
+    return getattr(result, "grad_variance", 0) is None
 
 
 def result_label(result) -> str:
@@ -224,6 +231,6 @@ def left_out_text(results: Sequence, labels=None) -> str:
 
 
 __all__ = ["plt", "FIGSIZE", "DPI", "ROLLING_WINDOW", "ESTIMATOR_COLORS", "SWITCH_COLORS",
-           "learns_sigma", "result_label", "line_style", "mean_ci_per_epoch", "mean_limits",
+           "learns_sigma", "probe_off", "result_label", "line_style", "mean_ci_per_epoch", "mean_limits",
            "robust_limits", "rolling_mean", "color", "save", "smoothing_window", "centred_mean",
            "band", "mark_off_axis", "draw_clipped_errorbar", "left_out_text"]

@@ -9,7 +9,7 @@ import numpy as np
 
 from jaxmvd.labels import env_label, runs_text
 from jaxmvd.plots.common import (FIGSIZE, band, color, left_out_text, line_style,
-                                 mean_ci_per_epoch, plt, result_label, save)
+                                 mean_ci_per_epoch, plt, probe_off, result_label, save)
 
 _color = color  # the drawing functions below call their line colour `color`
 
@@ -185,9 +185,11 @@ LOG_LINES = {
 def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, title=None,
                       labels=None) -> None:
     """The variance per epoch of `attr` ("grad_variance": dJ/dmu, "sigma_grad_variance":
-    dJ/dsigma) on a log axis into `ax`; Results without it are skipped. labels: as for
-    `plot_grad_variance`. The y range is the lines' bulk (`bulk_log_limits`): the data is all
-    drawn, and the legend's title names the epochs that fall outside the range."""
+    dJ/dsigma) on a log axis into `ax`; Results without it are skipped (those whose variance
+    probe was off, grad_variance_samples=0, named in the caption; the axes say so where none is
+    left). labels: as for `plot_grad_variance`. The y range is the lines' bulk
+    (`bulk_log_limits`): the data is all drawn, and the legend's title names the epochs that
+    fall outside the range."""
     means, halves, names, drawn = [], [], [], []
     for i, res in enumerate(results):
         kind = res.config.cell_name
@@ -203,8 +205,10 @@ def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, tit
         mean, half = mean_ci_per_epoch(log_var, res.diverged_epoch < 0)
         means.append(mean), halves.append(half), names.append(label)
         drawn.append((res, color, style, label, mean, half))
-    cfg = results[0].config
+    cfg = (drawn[0][0] if drawn else results[0]).config
     what, quantity = LOG_LINES[attr]
+    off = [result_label(r) if labels is None else labels[i] for i, r in enumerate(results)
+           if probe_off(r) and attr != "grad_snr_norm"]
     ax.set_yscale("log")
     limits = bulk_log_limits(means, halves)
     if limits is not None:
@@ -216,6 +220,11 @@ def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, tit
         ax.plot(epochs, 10 ** mean, color=color, linewidth=1.2, linestyle=style, label=label)
     caption = "line: geometric mean over runs per epoch; band: its 95% CI over seeds"
     caption += left_out_text([r for r, *_ in drawn], [d[3] for d in drawn])
+    if off:
+        caption += f"\nvariance probe off (grad_variance_samples=0), not drawn: {', '.join(off)}"
+    if not drawn and off:
+        ax.text(0.5, 0.5, "the variance probe was off (grad_variance_samples=0)",
+                transform=ax.transAxes, ha="center", va="center")
     if limits is not None:
         clipped = clipped_text(names, means, limits)
         if clipped:
