@@ -42,14 +42,8 @@ import sys
 import time
 from pathlib import Path
 
-import jax
-
-import envs
-from jaxmvd.algorithms.a2c import epochs_for_budget
-from jaxmvd.cli import (Parser, UsageError, add_compile_cache_flag, check_out, comma_list,
-                        interrupted_exit, parse_float, parse_int, shown_command, start_command,
-                        terminate_as_interrupt, train_cells, usage_exit)
-from jaxmvd.config import Config
+from jaxmvd.cli import (Parser, UsageError, add_compile_cache_flag, answer_usage_first,
+                        comma_list, parse_float, parse_int)
 # the study's definitions, numbers, figures and text (importable from here too)
 from jaxmvd.omission_report import (RBF, TASKS, TITLES, ESTIMATORS, ABLATIONS, NOT_APPLICABLE,
                                     TECHNIQUE, PILOT_LRS, PILOT_SEEDS, PILOT_KEY, LAST_FRACTION,
@@ -58,9 +52,6 @@ from jaxmvd.omission_report import (RBF, TASKS, TITLES, ESTIMATORS, ABLATIONS, N
                                     mean_ci, cosine_units, tabulate, plot_ablations, plot_cosines,
                                     plot_curves, answers, answer_text, rule_text, is_smoke,
                                     smoke_text, uncorrected_text, estimators_text, omission_md)
-from jaxmvd.output import study_folder, write_json
-from jaxmvd.sweeps import sweep
-from jaxmvd.trainer import check
 
 
 def build_parser():
@@ -117,6 +108,34 @@ def _positive_lr(text):
     return x
 
 
+def check_flags(args) -> None:
+    """The checks of the flags alone, before JAX is imported (main checks the tasks' envs and
+    cells after)."""
+    _parse_list(args.tasks, "--tasks", _task)
+    _parse_list(args.pilot_lrs, "--pilot-lrs", _positive_lr)
+    if args.seeds < 2:
+        raise UsageError("--seeds", f"seeds={args.seeds}: Welch's test needs at least 2")
+    if not math.isfinite(args.budget_scale) or args.budget_scale <= 0:
+        raise UsageError("--budget-scale", f"budget_scale={args.budget_scale} must be > 0")
+    if not 0 <= args.seed < 2**32:
+        raise UsageError("--seed", f"seed={args.seed} must be an integer in [0, 2**32)")
+
+
+if __name__ == "__main__":   # a usage error is answered before the library (JAX) is imported
+    answer_usage_first(build_parser, check_flags)
+
+import jax  # noqa: E402
+
+import envs  # noqa: E402
+from jaxmvd.algorithms.a2c import epochs_for_budget  # noqa: E402
+from jaxmvd.cli import (check_out, interrupted_exit, shown_command, start_command,  # noqa: E402
+                        terminate_as_interrupt, train_cells, usage_exit)
+from jaxmvd.config import Config  # noqa: E402
+from jaxmvd.output import study_folder, write_json  # noqa: E402
+from jaxmvd.sweeps import sweep  # noqa: E402
+from jaxmvd.trainer import check  # noqa: E402
+
+
 # ----------------------------------------------------------------------------------------------
 # Cells
 # ----------------------------------------------------------------------------------------------
@@ -148,14 +167,9 @@ def main(argv=None) -> int:
     args, prog = start_command(build_parser, argv)
     command = shown_command(prog, argv)
     try:
+        check_flags(args)
         tasks = _parse_list(args.tasks, "--tasks", _task)
         lrs = _parse_list(args.pilot_lrs, "--pilot-lrs", _positive_lr)
-        if args.seeds < 2:
-            raise UsageError("--seeds", f"seeds={args.seeds}: Welch's test needs at least 2")
-        if not math.isfinite(args.budget_scale) or args.budget_scale <= 0:
-            raise UsageError("--budget-scale", f"budget_scale={args.budget_scale} must be > 0")
-        if not 0 <= args.seed < 2**32:
-            raise UsageError("--seed", f"seed={args.seed} must be an integer in [0, 2**32)")
         out = Path(args.out or "docs/omission")
         if not args.replace:
             check_out(out)

@@ -8,13 +8,16 @@ text of OMISSION.md, its answers generated from the numbers (`answers`, `omissio
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from jaxmvd.config import Config
 from jaxmvd.labels import env_label
 from jaxmvd.stats import final_units as stats_final_units
 from jaxmvd.stats import per_unit, t_ci95, welch
+
+if TYPE_CHECKING:
+    from jaxmvd.config import Config
 
 # task -> (env name, Config.a2c overrides, env steps per run of training, branches included)
 # (the paper's RBF features where the observation is bounded: on MountainCar they solve the task

@@ -23,42 +23,11 @@ probe changes only what is logged, never the training), and writes, atomically
 """
 from __future__ import annotations
 
-import math
-import shutil
 import sys
-import time
-from pathlib import Path
 
-import numpy as np
+from jaxmvd.cli import Parser, UsageError, answer_usage_first, check_args, command_parser
 
-from jaxmvd import config
-from jaxmvd.cli import (Parser, UsageError, check_args, check_config, check_out, command_parser,
-                        default_out, given_fields, make_config, max_weight_bytes, run_command,
-                        start_command, train_cells, usage_exit)
-from jaxmvd.config import Config
-from jaxmvd.estimators import MVD_KINDS, mvd_constant
-from jaxmvd.fidelity import (PAPER_ROUNDING, PAPER_TABLE2, PAPER_VARIANCE, PRESETS, inside,
-                             pooled_reward, range_labels, training_equivalent,
-                             variance_by_range)
-from jaxmvd.labels import ENV_TITLES, PAPER_ENVS, env_label, estimator_label, plural, runs_text
-from jaxmvd.output import device_info, machine_info, versions, write_json, write_run
-from jaxmvd.stats import t_ci95
-
-ENVS = PAPER_ENVS
-PAPER_ESTIMATORS = ("sf", "mvd")
-PAPER_MACHINE = "Intel Core i7-5600U (2 cores, 4 threads; a Dell Latitude E7450 laptop)"
-PAPER_EPOCHS = 500
 FIDELITY_KEYS = 3
-FIGURES = {"pendulum": ("fig1_pendulum_returns.png", "fig2_pendulum_grad_variance.png"),
-           "mountaincar": ("fig3_mountaincar_returns.png", "fig4_mountaincar_grad_variance.png")}
-PROBE_FIGURES = {"pendulum": "fig2_pendulum_grad_variance_probes.png",
-                 "mountaincar": "fig4_mountaincar_grad_variance_probes.png"}
-PROBE_WORDS = {"frozen": "frozen (the paper's description)",
-               "mixed": "mixed (the authors' code)"}
-OTHER_PROBE = {"frozen": "mixed", "mixed": "frozen"}
-PRESET_NAMES = {"paper": "the paper preset `Config.paper`",
-                "authors": "the authors' public code `Config.authors_code` (--preset authors)",
-                "none": "`Config()` (--preset none)"}
 
 
 def build_parser() -> Parser:
@@ -76,6 +45,59 @@ def build_parser() -> Parser:
                              "keys (--seed and the next ones, 30 seeds pooled) and write the "
                              "fidelity table (each preset trained on each key: the longest run)")
     return parser
+
+
+def check_flags(args) -> None:
+    """The checks of the flags alone (before JAX is imported): `check_args`, --fidelity's keys
+    within 2**32, and a variance probe for Figures 2 and 4."""
+    check_args(args)
+    if args.fidelity and args.seed + FIDELITY_KEYS > 2**32:
+        raise UsageError("--seed", f"seed={args.seed}: --fidelity uses seed to seed+"
+                                   f"{FIDELITY_KEYS - 1}, which must be < 2**32")
+    if args.grad_variance_samples == 0:
+        raise UsageError("--grad-variance-samples", "grad_variance_samples=0 turns off the "
+                                                    "variance probe Figures 2 and 4 draw; give "
+                                                    "2 or more")
+
+
+if __name__ == "__main__":   # a usage error is answered before the library (JAX) is imported
+    answer_usage_first(build_parser, check_flags)
+
+import math  # noqa: E402
+import shutil  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from jaxmvd import config  # noqa: E402
+from jaxmvd.cli import (check_config, check_out, default_out, given_fields,  # noqa: E402
+                        make_config, max_weight_bytes, run_command, start_command, train_cells,
+                        usage_exit)
+from jaxmvd.config import Config  # noqa: E402
+from jaxmvd.estimators import MVD_KINDS, mvd_constant  # noqa: E402
+from jaxmvd.fidelity import (PAPER_ROUNDING, PAPER_TABLE2, PAPER_VARIANCE, PRESETS,  # noqa: E402
+                             inside, pooled_reward, range_labels, training_equivalent,
+                             variance_by_range)
+from jaxmvd.labels import (ENV_TITLES, PAPER_ENVS, env_label, estimator_label,  # noqa: E402
+                           plural, runs_text)
+from jaxmvd.output import device_info, machine_info, versions, write_json, write_run  # noqa: E402
+from jaxmvd.stats import t_ci95  # noqa: E402
+
+ENVS = PAPER_ENVS
+PAPER_ESTIMATORS = ("sf", "mvd")
+PAPER_MACHINE = "Intel Core i7-5600U (2 cores, 4 threads; a Dell Latitude E7450 laptop)"
+PAPER_EPOCHS = 500
+FIGURES = {"pendulum": ("fig1_pendulum_returns.png", "fig2_pendulum_grad_variance.png"),
+           "mountaincar": ("fig3_mountaincar_returns.png", "fig4_mountaincar_grad_variance.png")}
+PROBE_FIGURES = {"pendulum": "fig2_pendulum_grad_variance_probes.png",
+                 "mountaincar": "fig4_mountaincar_grad_variance_probes.png"}
+PROBE_WORDS = {"frozen": "frozen (the paper's description)",
+               "mixed": "mixed (the authors' code)"}
+OTHER_PROBE = {"frozen": "mixed", "mixed": "frozen"}
+PRESET_NAMES = {"paper": "the paper preset `Config.paper`",
+                "authors": "the authors' public code `Config.authors_code` (--preset authors)",
+                "none": "`Config()` (--preset none)"}
 
 
 def _deviations(cfg: Config, env: str, preset: str = "paper") -> dict:
@@ -505,10 +527,7 @@ def main(argv=None) -> int:
     command = prog.split() + list(sys.argv[1:] if argv is None else argv)
     cells = [(env, kind) for env in ENVS for kind in PAPER_ESTIMATORS]
     try:
-        check_args(args)
-        if args.fidelity and args.seed + FIDELITY_KEYS > 2**32:
-            raise UsageError("--seed", f"seed={args.seed}: --fidelity uses seed to seed+"
-                                       f"{FIDELITY_KEYS - 1}, which must be < 2**32")
+        check_flags(args)
         jobs, wanted = plan(args, cells)
         for cfg, _, _ in jobs:
             check_config(cfg, args)

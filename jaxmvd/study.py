@@ -23,18 +23,9 @@ from __future__ import annotations
 
 import math
 import sys
-import time
-from pathlib import Path
 
-import numpy as np
-
-from jaxmvd.cli import (UsageError, check_args, check_config, check_out, command_parser,
-                        interrupted_exit, make_config, max_weight_bytes, shown_command,
-                        start_command, terminate_as_interrupt, train_cells, usage_exit)
+from jaxmvd.cli import UsageError, answer_usage_first, check_args, command_parser
 from jaxmvd.labels import ENV_TITLES, PAPER_ENVS
-from jaxmvd.output import device_info, machine_info, study_folder, versions, write_json
-from jaxmvd.stats import final_units as stats_final_units
-from jaxmvd.stats import welch
 
 ENVS = PAPER_ENVS
 LEARN_ESTIMATORS = ("sf", "mvd", "pathwise")
@@ -82,6 +73,34 @@ def _parse_lrs(text):
     if twice is not None:   # as a sweep's comma lists: the pilot would train it twice
         raise UsageError("--pilot-lrs", f"{text!r} lists the value {twice:g} twice")
     return lrs
+
+
+def check_flags(args) -> None:
+    """The checks of the flags alone (before JAX is imported): `check_args`, --pilot-lrs, and
+    a variance probe for the figures of the learned sigma."""
+    check_args(args)
+    _parse_lrs(args.pilot_lrs)
+    if args.grad_variance_samples == 0:
+        raise UsageError("--grad-variance-samples", "grad_variance_samples=0 turns off the "
+                                                    "variance probe the study's figures draw; "
+                                                    "give 2 or more")
+
+
+if __name__ == "__main__":   # a usage error is answered before the library (JAX) is imported
+    answer_usage_first(build_parser, check_flags)
+
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from jaxmvd.cli import (check_config, check_out, interrupted_exit, make_config,  # noqa: E402
+                        max_weight_bytes, shown_command, start_command, terminate_as_interrupt,
+                        train_cells, usage_exit)
+from jaxmvd.output import (device_info, machine_info, study_folder, versions,  # noqa: E402
+                           write_json)
+from jaxmvd.stats import final_units as stats_final_units  # noqa: E402
+from jaxmvd.stats import welch  # noqa: E402
 
 
 # ----------------------------------------------------------------------------------------------
@@ -384,7 +403,7 @@ def main(argv=None) -> int:
     args, prog = start_command(build_parser, argv)
     command = shown_command(prog, argv)
     try:
-        check_args(args)
+        check_flags(args)
         lrs = _parse_lrs(args.pilot_lrs)
         out = Path(args.out or "docs/study")
         if not args.replace:

@@ -212,6 +212,7 @@ def test_reset_accepts_typed_and_legacy_keys(name):
 
 def test_registered_with_brax():
     import brax.envs
+    envs.make(CANONICAL[0])   # loading the envs (at the first make or class) registers them
     for name in CANONICAL:
         env = brax.envs.get_environment(f"jaxmvd/{name}")
         assert type(env) is type(envs.make(name))

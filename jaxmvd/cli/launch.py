@@ -63,6 +63,18 @@ def start_library(args) -> None:
     use_compile_cache(args)
 
 
+def answer_usage_first(build, check) -> None:
+    """What `python -m jaxmvd.X` runs before its module imports the library (JAX): parse
+    sys.argv with `build()` and run `check(args)`, the command's checks of the flags alone, so
+    that a usage error is one line on stderr and exit status 2 at once. Nothing else: main
+    parses the same flags again."""
+    args, prog = parse_command(build, None)
+    try:
+        check(args)
+    except UsageError as err:
+        sys.exit(usage_exit(prog, err))
+
+
 def start_command(build, argv):
     """`parse_command` then `start_library`, for a command that checks its flags after JAX is
     imported. Returns (args, prog)."""
