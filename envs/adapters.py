@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs._base import Env, State
-from envs.ids import EXTRA, PREFIXES, is_adapter_id
+from envs.ids import EXTRA, PREFIXES, is_adapter_id  # noqa: F401 (adapters.PREFIXES)
 # Box bounds at least this large (gymnax writes float32's max for "unbounded") are not bounds.
 UNBOUNDED = 1e30
 BRAX_EPISODE_LENGTH = 1000   # brax.envs.create's default episode_length

@@ -29,7 +29,7 @@ import sys
 
 from jaxmvd.cli import (UsageError, check_args, check_out, check_sweep_config, command_parser,
                         default_out, max_weight_bytes, parse_command, run_command,
-                        start_library, sweep_plan, sweep_table, usage_exit)
+                        start_library, sweep_plan, sweep_table, train_sweep, usage_exit)
 
 
 def build_parser():
@@ -50,7 +50,6 @@ def main(argv=None) -> int:
     except UsageError as err:
         return usage_exit(prog, err)
     start_library(args)
-    from jaxmvd.cli import train_sweep
     from jaxmvd.output import write_sweep
 
     try:

@@ -22,7 +22,7 @@ import sys
 
 from jaxmvd.cli import (UsageError, check_args, check_config, check_out, command_parser,
                         default_out, make_config, max_weight_bytes, parse_command, run_command,
-                        run_table, start_library, usage_exit)
+                        run_table, start_library, train_cells, usage_exit)
 from jaxmvd.fields import ConfigFields
 
 
@@ -47,7 +47,6 @@ def main(argv=None) -> int:
     except UsageError as err:
         return usage_exit(prog, err)
     start_library(args)
-    from jaxmvd.cli import train_cells
     from jaxmvd.output import write_run
 
     try:

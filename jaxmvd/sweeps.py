@@ -429,10 +429,11 @@ def assemble(cfg, axes, grid, results: dict, timings: dict) -> SweepResult:
         parts = {i: getattr(r, name) for i, r in results.items()}
         if all(p is None for p in parts.values()):  # e.g. sigma_grad_variance, sigma not learned
             continue
-        # a point without it (sigma not learned, where another point learns it): NaN there
-        parts = {i: np.asarray(p) if p is not None else np.full(results[i].returns.shape,
-                                                                 np.nan, np.float32)
-                 for i, p in parts.items()}
+        # a point without it (sigma not learned, or the variance probe off, where another point
+        # has it): NaN there, of the point's (seed, repeat, epoch) and the others' trailing axes
+        trailing = next(np.shape(p) for p in parts.values() if p is not None)[3:]
+        parts = {i: np.asarray(p) if p is not None else np.full(
+            results[i].returns.shape + trailing, np.nan, np.float32) for i, p in parts.items()}
         ndim = next(iter(parts.values())).ndim
         big = tuple(max(p.shape[d] for p in parts.values()) for d in range(ndim))
         dtype = np.result_type(*[p.dtype for p in parts.values()])

@@ -43,7 +43,20 @@ PRESETS = tuple(_PRESET_METHODS)
 # jaxmvd.cli.progress's names, imported on first use (it imports the trainer, hence JAX)
 _PROGRESS = ("PROGRESS_SECONDS", "Progress", "SweepProgress", "auto_chunk", "cell_label",
              "fmt_seconds", "info_stream", "quiet_nan_statistics", "report_diverged",
-             "stop_at_next_chunk", "terminate_as_interrupt", "train_cells", "train_sweep")
+             "stop_at_next_chunk", "terminate_as_interrupt")
+
+
+def train_cells(*args, **kwargs):
+    """`jaxmvd.cli.progress.train_cells`, imported when called (a command imports this name
+    before JAX; it stays a module attribute of the command)."""
+    from jaxmvd.cli import progress
+    return progress.train_cells(*args, **kwargs)
+
+
+def train_sweep(*args, **kwargs):
+    """`jaxmvd.cli.progress.train_sweep`, imported when called (as `train_cells`)."""
+    from jaxmvd.cli import progress
+    return progress.train_sweep(*args, **kwargs)
 
 
 def __getattr__(name):
