@@ -26,14 +26,9 @@ import sys
 import time
 from pathlib import Path
 
-import envs
-from jaxmvd import backend, gradient_study
 from jaxmvd import truth_report as tr
-from jaxmvd.cli import (Parser, UsageError, add_compile_cache_flag, check_out, comma_list,
-                        interrupted_exit, parse_int, shown_command, start_command,
-                        terminate_as_interrupt, usage_exit)
-from jaxmvd.output import cpu_model, study_folder, write_json
-from jaxmvd.trainer import train
+from jaxmvd.cli import (Parser, UsageError, add_compile_cache_flag, answer_usage_first,
+                        comma_list, parse_int)
 
 # --quick: one env, two estimators, three value sources (one combination refused), few draws,
 # a short critic fit and one short learning curve.
@@ -67,7 +62,7 @@ def build_parser():
                         help=f"draws per cell (default: {tr.DRAWS})")
     parser.add_argument("--fit-epochs", type=parse_int, default=None, metavar="E",
                         help="episodes of critic-only learning before the draws, where a draw "
-                             f"reads the critic (default: {gradient_study.FIT_EPOCHS})")
+                             "reads the critic (default: jaxmvd.gradient_study.FIT_EPOCHS)")
     parser.add_argument("--seeds", type=parse_int, default=None, metavar="N",
                         help="seeds per learning curve (default: 5)")
     parser.add_argument("--epochs", type=parse_int, default=None, metavar="N",
@@ -86,10 +81,11 @@ def _env_list(text):
     return text
 
 
-def plan(args) -> dict:
-    """The study's sizes from the flags (--quick's where it is given); UsageError if bad."""
+def plan(args, fit_epochs=None) -> dict:
+    """The study's sizes from the flags (--quick's where it is given; fit_epochs: the default
+    of --fit-epochs); UsageError if bad. It needs the flags alone (`check_flags`)."""
     p = dict(envs=tr.ENVS, estimators=tr.ESTIMATORS, modes=tuple(tr.Q_MODES), draws=tr.DRAWS,
-             fit_epochs=gradient_study.FIT_EPOCHS, curve_envs=tr.CURVE_ENVS,
+             fit_epochs=fit_epochs, curve_envs=tr.CURVE_ENVS,
              curve_modes=tuple(tr.CURVE_MODES), seeds=5, epochs=200)
     if args.quick:
         p.update(QUICK)
@@ -109,6 +105,22 @@ def plan(args) -> dict:
     if not 0 <= args.seed < 2**32:
         raise UsageError("--seed", f"seed={args.seed} must be an integer in [0, 2**32)")
     return p
+
+
+def check_flags(args) -> None:
+    """The checks of the flags alone, before JAX is imported."""
+    plan(args)
+
+
+if __name__ == "__main__":   # a usage error is answered before the library (JAX) is imported
+    answer_usage_first(build_parser, check_flags)
+
+import envs  # noqa: E402
+from jaxmvd import backend, gradient_study  # noqa: E402
+from jaxmvd.cli import (check_out, interrupted_exit, shown_command, start_command,  # noqa: E402
+                        terminate_as_interrupt, usage_exit)
+from jaxmvd.output import cpu_model, study_folder, write_json  # noqa: E402
+from jaxmvd.trainer import train  # noqa: E402
 
 
 def run_all(cells: dict, curve_cfgs: dict, env_of: dict, p: dict, seed: int):
@@ -160,7 +172,7 @@ def main(argv=None) -> int:
     args, prog = start_command(build_parser, argv)
     command = shown_command(prog, argv)
     try:
-        p = plan(args)
+        p = plan(args, gradient_study.FIT_EPOCHS)
         out = Path(args.out or "docs/truth")
         if not args.replace:
             check_out(out)

@@ -10,7 +10,6 @@ import math
 
 import numpy as np
 
-from jaxmvd.config import Config
 from jaxmvd.labels import estimator_label
 from jaxmvd.stats import t_ci95
 
@@ -55,11 +54,13 @@ TARGETS = {("sf", "rollout to the end"): 0.95, ("mvd", "rollout to the end"): 0.
 CURVE_TRUTH_SAMPLES = 2
 
 
-def cell_config(env: str, estimator: str, mode: str) -> Config:
+def cell_config(env: str, estimator: str, mode: str):
+    from jaxmvd.config import Config   # JAX: not before the command's flags are checked
     return Config.lqr(env, estimator, **Q_MODES[mode])
 
 
-def curve_config(env: str, mode: str, seeds: int, epochs: int) -> Config:
+def curve_config(env: str, mode: str, seeds: int, epochs: int):
+    from jaxmvd.config import Config   # JAX: not before the command's flags are checked
     estimator, overrides = CURVE_MODES[mode]
     return Config.lqr(env, estimator, num_seeds=seeds, epochs=epochs,
                       truth_samples=CURVE_TRUTH_SAMPLES, **overrides)
