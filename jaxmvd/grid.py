@@ -59,6 +59,7 @@ def main(argv=None) -> int:
                                                 "+".join(axes["estimator"])))
     except UsageError as err:
         return usage_exit(prog, err)
+
     def write(folder, result):
         write_sweep(folder, result, seed=args.seed, preset=args.preset, command=command)
 
