@@ -111,10 +111,13 @@ def test_the_flags_offer_the_registries_names():
     from jaxmvd import config, fields
     from jaxmvd.parametrisations import mlp
 
-    assert fields.registered("estimator") == estimators.names() == fields.ESTIMATORS
-    assert fields.registered("algorithm") == algorithms.names() == fields.ALGORITHMS
+    # the live registries start with the built-in names; another test of this process may
+    # have registered more (tests/reinforce_algorithm.py), which the flags then offer too
+    for kind, live, built_in in (("estimator", estimators.names(), fields.ESTIMATORS),
+                                 ("algorithm", algorithms.names(), fields.ALGORITHMS),
+                                 ("optimizer", optim.names(), fields.OPTIMIZERS)):
+        assert fields.registered(kind) == live and live[:len(built_in)] == built_in, kind
     assert fields.registered("parametrisation") == parametrisations.names()
-    assert fields.registered("optimizer") == optim.names() == fields.OPTIMIZERS
     assert fields.registered("activation") == mlp.ACTIVATIONS == fields.ACTIVATIONS
     assert fields.registered("preset") == tuple(config.PRESETS)
     with pytest.raises(ImportError, match="differ"):
