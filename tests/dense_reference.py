@@ -19,6 +19,9 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+# XLA's default optimisation level on CPU (the suite's XLA_FLAGS lower it: tests/conftest.py)
+OPTIMIZED = {"xla_backend_optimization_level": 3}
+
 from jaxmvd.features import RBF
 from jaxmvd.trainer import run_keys
 
@@ -137,4 +140,5 @@ def train_dense(cfg, key, env):
         return ret, eval_ret, carry[0], carry[1], sigma
 
     keys = run_keys(key, cfg.num_seeds, cfg.num_repeats)
-    return [np.asarray(x) for x in jax.jit(jax.vmap(one))(keys)]
+    # compiled as XLA's default does (tests/conftest.py lowers it for the suite): it runs long
+    return [np.asarray(x) for x in jax.jit(jax.vmap(one), compiler_options=OPTIMIZED)(keys)]

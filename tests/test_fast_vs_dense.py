@@ -19,6 +19,9 @@ from tests.dense_reference import train_dense
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = dict(num_seeds=2, num_repeats=1, epochs=3, rbf_per_dim=7, rbf_width=0.25)
 
+# these tests train long enough for the optimised code to pay (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("optimized")
+
 
 def _compare(cfg, env=None, rtol=2e-4):
     env = env or envs.make(cfg.env)

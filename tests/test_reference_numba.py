@@ -30,6 +30,9 @@ from jaxmvd.features import RBF  # noqa: E402
 
 ENV_NAMES = {"pendulum": "pendulum-v0", "mountaincar": "mountaincar"}
 
+# these tests train long enough for the optimised code to pay (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("optimized")
+
 
 @numba.njit
 def _step_many(env, q, a):
