@@ -28,7 +28,7 @@ from __future__ import annotations
 import sys
 
 from jaxmvd.cli import (UsageError, check_args, check_out, check_sweep_config, command_parser,
-                        default_out, max_weight_bytes, parse_command, run_command,
+                        default_out, max_weight_bytes, parse_command, report, run_command,
                         start_library, sweep_plan, sweep_table, train_sweep, usage_exit)
 
 
@@ -67,13 +67,7 @@ def main(argv=None) -> int:
         args, prog, out, lambda: train_sweep(cfg, axes, args.seed, args.chunk_epochs,
                                          point_config=point_config,
                                          max_weight_bytes=max_weight_bytes(args)), write)
-    if status is not None:
-        return status
-    if main_process:
-        for line in sweep_table(result):
-            print(line)
-        print(f"results: {out}")
-    return 0
+    return report(status, main_process, lambda: sweep_table(result), out)
 
 
 if __name__ == "__main__":

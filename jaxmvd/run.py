@@ -21,8 +21,8 @@ from __future__ import annotations
 import sys
 
 from jaxmvd.cli import (UsageError, check_args, check_config, check_out, command_parser,
-                        default_out, make_config, max_weight_bytes, parse_command, run_command,
-                        run_table, start_library, train_cells, usage_exit)
+                        default_out, make_config, max_weight_bytes, parse_command, report,
+                        run_command, run_table, start_library, train_cells, usage_exit)
 from jaxmvd.fields import ConfigFields
 
 
@@ -64,13 +64,7 @@ def main(argv=None) -> int:
     status, results, main_process = run_command(
         args, prog, out, lambda: train_cells(cfgs, args.seed, args.chunk_epochs,
                                            max_weight_bytes=max_weight_bytes(args)), write)
-    if status is not None:
-        return status
-    if main_process:
-        for line in run_table(results):
-            print(line)
-        print(f"results: {out}")
-    return 0
+    return report(status, main_process, lambda: run_table(results), out)
 
 
 if __name__ == "__main__":

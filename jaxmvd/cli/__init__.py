@@ -30,7 +30,7 @@ from jaxmvd.cli.flags import (EXIT_ERROR, EXIT_INTERRUPTED, EXIT_USAGE, FLAG_NAM
                               parse_estimators, parse_float, parse_gib, parse_hidden,
                               parse_hidden_list, parse_int, show)
 from jaxmvd.cli.launch import (answer_usage_first, distributed_exit, interrupted_exit, join_processes,
-                               leave_processes, parse_command, run_command, shown_command,
+                               leave_processes, parse_command, report, run_command, shown_command,
                                start_command, start_library, usage_exit, use_compile_cache)
 from jaxmvd.cli.tables import (NO_CI, NO_CI_NOTE, ci_text, fmt_reward, run_table, run_widths,
                                show_value, sweep_table, table_header, table_line)

@@ -164,3 +164,15 @@ def run_command(args, prog: str, out, work, write):
     finally:
         leave_processes()
     return None, result, main
+
+
+def report(status, main: bool, table, out) -> int:
+    """A command's end after `run_command`: its status where that is not None, else 0, after
+    printing (in the main process only) the lines of `table()` and the folder's name."""
+    if status is not None:
+        return status
+    if main:
+        for line in table():
+            print(line)
+        print(f"results: {out}")
+    return 0
