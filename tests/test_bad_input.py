@@ -1,9 +1,8 @@
 """Bad arguments to the library give a one-line error naming the value, before any compile."""
 from __future__ import annotations
 
-import time
-
 import jax
+import jax.stages
 import jax.numpy as jnp
 import pytest
 
@@ -22,13 +21,18 @@ CFG = Config.paper("pendulum", "mvd", num_seeds=1, num_repeats=1, epochs=2, rbf_
     (dict(chunk_epochs="x"), ValueError, "chunk_epochs='x'"),
     (dict(chunk_epochs=0), ValueError, "chunk_epochs=0"),
 ])
-def test_bad_arguments_fail_fast_with_one_line(kwargs, exc, words):
+def test_bad_arguments_fail_fast_with_one_line(kwargs, exc, words, monkeypatch):
     cfg = kwargs.pop("cfg", CFG)
     key = kwargs.pop("key", jax.random.key(0))
-    t0 = time.perf_counter()
+    compiled = []   # the executor's programs are compiled through Lowered.compile
+
+    def compile(self, *args, **kw):
+        compiled.append(self)
+        raise AssertionError("a program was compiled before the argument was refused")
+    monkeypatch.setattr(jax.stages.Lowered, "compile", compile)
     with pytest.raises(exc) as err:
         train(cfg, key, **kwargs)
-    assert time.perf_counter() - t0 < 2.0          # nothing was compiled
+    assert compiled == []                          # nothing was compiled
     assert words in str(err.value) and "\n" not in str(err.value)
 
 
