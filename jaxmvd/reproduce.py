@@ -25,7 +25,8 @@ from __future__ import annotations
 
 import sys
 
-from jaxmvd.cli import Parser, UsageError, answer_usage_first, check_args, command_parser
+from jaxmvd.cli import (Parser, UsageError, answer_usage_first, check_args, check_variance_probe,
+                        command_parser)
 
 FIDELITY_KEYS = 3
 
@@ -54,10 +55,7 @@ def check_flags(args) -> None:
     if args.fidelity and args.seed + FIDELITY_KEYS > 2**32:
         raise UsageError("--seed", f"seed={args.seed}: --fidelity uses seed to seed+"
                                    f"{FIDELITY_KEYS - 1}, which must be < 2**32")
-    if args.grad_variance_samples == 0:
-        raise UsageError("--grad-variance-samples", "grad_variance_samples=0 turns off the "
-                                                    "variance probe Figures 2 and 4 draw; give "
-                                                    "2 or more")
+    check_variance_probe(args, "Figures 2 and 4")
 
 
 if __name__ == "__main__":   # a usage error is answered before the library (JAX) is imported

@@ -24,7 +24,8 @@ from __future__ import annotations
 import math
 import sys
 
-from jaxmvd.cli import UsageError, answer_usage_first, check_args, command_parser
+from jaxmvd.cli import (UsageError, answer_usage_first, check_args, check_variance_probe,
+                        command_parser)
 from jaxmvd.labels import ENV_TITLES, PAPER_ENVS
 
 ENVS = PAPER_ENVS
@@ -80,10 +81,7 @@ def check_flags(args) -> None:
     a variance probe for the figures of the learned sigma."""
     check_args(args)
     _parse_lrs(args.pilot_lrs)
-    if args.grad_variance_samples == 0:
-        raise UsageError("--grad-variance-samples", "grad_variance_samples=0 turns off the "
-                                                    "variance probe the study's figures draw; "
-                                                    "give 2 or more")
+    check_variance_probe(args, "the study's figures")
 
 
 if __name__ == "__main__":   # a usage error is answered before the library (JAX) is imported

@@ -18,8 +18,8 @@ first use (PEP 562).
 from __future__ import annotations
 
 from jaxmvd.cli.configs import (DEFAULT_PRESET, check_args, check_config, check_distributed_args,
-                                check_field_values, check_out, check_sweep_config, default_out,
-                                given_fields, make_config, max_weight_bytes, memory_error,
+                                check_field_values, check_out, check_sweep_config,
+                                check_variance_probe, default_out, given_fields, make_config, max_weight_bytes, memory_error,
                                 preset_config, resolve_preset, static_fields, sweep_plan,
                                 usage_error)
 from jaxmvd.cli.flags import (EXIT_ERROR, EXIT_INTERRUPTED, EXIT_USAGE, FLAG_NAMES,

@@ -78,6 +78,14 @@ def check_args(args) -> None:
     check_field_values(args)
 
 
+def check_variance_probe(args, figures: str) -> None:
+    """Refuse --grad-variance-samples 0 for a command whose `figures` draw the variance probe."""
+    if args.grad_variance_samples == 0:
+        raise UsageError("--grad-variance-samples", "grad_variance_samples=0 turns off the "
+                                                    f"variance probe {figures} draw; give 2 or "
+                                                    "more")
+
+
 def check_field_values(args) -> None:
     """Each value given to a Config flag (every item of a sweep's comma list) within what its
     field allows whatever the others are (`jaxmvd.fields.check_value`: ranges, booleans); the
