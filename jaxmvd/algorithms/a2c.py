@@ -286,18 +286,29 @@ class A2C(shared.ParamsRunner):
         (_, ret, boot, obs, _, _), _ = jax.lax.scan(one, init, jnp.arange(1, h_max))
         return ret, boot, obs
 
+    def step_draws(self, cfg, key):
+        """The keys of one env's step: of the policy noise eps, of the estimator's noise
+        (MVD's W, W'; a learned sigma's M, N) and of the branches."""
+        k_act, k_mvd, k_std, k_branch = jax.random.split(key, 4)
+        return dict(k_act=k_act, k_mvd=k_mvd, k_std=k_std, k_branch=k_branch)
+
     def env_step(self, cfg, nets, theta, eta, sigma, state, t_env, key):
+        """One env's step from its key (`step_draws`, then `drawn_step`)."""
+        return self.drawn_step(cfg, nets, theta, eta, sigma, state, t_env,
+                               self.step_draws(cfg, key))
+
+    def drawn_step(self, cfg, nets, theta, eta, sigma, state, t_env, draws):
         """One env's step: a_t ~ pi(s_t) and the estimator's branch actions, all from s_t (with
-        q_source 'oracle' only a_t is stepped: the branches' Q is exact)."""
+        q_source 'oracle' only a_t is stepped: the branches' Q is exact); draws: `step_draws`."""
         actor, critic = nets
         e = est.get(cfg.estimator)
         oracle = cfg.q_source == "oracle"
         shape = (self.action_dim,)
-        k_act, k_mvd, k_std, k_branch = jax.random.split(key, 4)
         mu = actor.apply(theta, state.obs)
-        eps = est.normal_noise(k_act, shape)
-        noise = e.mean.noise(k_mvd, shape) if e.mean.noise else None
-        std_noise = e.std.noise(k_std, shape) if (learns_sigma(cfg) and e.std.noise) else None
+        eps = est.normal_noise(draws["k_act"], shape)
+        noise = e.mean.noise(draws["k_mvd"], shape) if e.mean.noise else None
+        std_noise = (e.std.noise(draws["k_std"], shape) if (learns_sigma(cfg) and e.std.noise)
+                     else None)
         a, actions, _ = e.step_actions(mu, sigma, eps, noise, std_noise)
         nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions[:1] if oracle
                                                          else actions)
@@ -314,32 +325,45 @@ class A2C(shared.ParamsRunner):
         elif actions.shape[0] > 1:  # the branches' first steps, then H - 1 more each
             first = jax.tree.map(lambda x: x[1:], nxt)
             out["branch_ret"], out["branch_disc"], out["branch_obs"] = self.branch_rollout(
-                cfg, actor, theta, sigma, first, t_env, k_branch)
+                cfg, actor, theta, sigma, first, t_env, draws["k_branch"])
         if e.pathwise and not oracle:
             value = shared.value_fn(critic, eta)
             out["dq_da"] = jax.grad(shared.q_fn(self, cfg, value, state, t_env))(a)
         return jax.tree.map(lambda x: x[0], nxt), out
 
+    def rollout_draws(self, cfg, key):
+        """Every random number of a rollout's T steps, drawn before its loop: per step t and env
+        the `step_draws` of key fold_in(fold_in(key, t)'s split, env) and the fresh State of the
+        env's reset (from the split of fold_in(fold_in(key, t), 1)), leaves (T, E, ...). The
+        same bits as drawing them step by step (threefry is a function of its key alone); drawn
+        in one batch, the step loop runs no PRNG of its own (XLA's CPU backend runs each
+        threefry call as a loop of its own)."""
+        def one(t):
+            k = jax.random.fold_in(key, t)
+            draws = jax.vmap(lambda kk: self.step_draws(cfg, kk))(
+                jax.random.split(k, cfg.num_envs))
+            fresh = jax.vmap(self.env.reset)(jax.random.split(jax.random.fold_in(k, 1),
+                                                              cfg.num_envs))
+            return draws, fresh
+        return jax.vmap(one)(jnp.arange(cfg.rollout_length))
+
     def rollout(self, cfg, nets, theta, eta, sigma, carry, key):
         """T steps of the E envs; an env that ends its episode is reset at once."""
-        def one(c, t):
+        def one(c, x):
             states, t_env, ep_ret, ended_sum, ended_count = c
-            k = jax.random.fold_in(key, t)
-            keys = jax.random.split(k, cfg.num_envs)
-            nxt, out = jax.vmap(lambda s, te, kk: self.env_step(cfg, nets, theta, eta, sigma,
-                                                                 s, te, kk))(states, t_env, keys)
+            draws, fresh = x
+            nxt, out = jax.vmap(lambda s, te, d: self.drawn_step(cfg, nets, theta, eta, sigma,
+                                                                 s, te, d))(states, t_env, draws)
             end = jnp.maximum(out["done"], out["trunc"])
             ep_ret = ep_ret + out["reward"]
             ended_sum = ended_sum + jnp.sum(end * ep_ret)
             ended_count = ended_count + jnp.sum(end)
-            fresh = jax.vmap(self.env.reset)(jax.random.split(jax.random.fold_in(k, 1),
-                                                              cfg.num_envs))
             states = jax.tree.map(lambda f, n: jnp.where(
                 jnp.reshape(end, end.shape + (1,) * (f.ndim - 1)) > 0, f, n), fresh, nxt)
             t_env = jnp.where(end > 0, 0, t_env + 1)
             ep_ret = jnp.where(end > 0, 0.0, ep_ret)
             return (states, t_env, ep_ret, ended_sum, ended_count), out
-        return jax.lax.scan(one, carry, jnp.arange(cfg.rollout_length))
+        return jax.lax.scan(one, carry, self.rollout_draws(cfg, key))
 
     # --- the update ---------------------------------------------------------------------------
     def update(self, cfg, nets, txs, params: Params, sigma, batch):
