@@ -1,6 +1,6 @@
 """jaxmvd's batched actor-critic (`Config.a2c`) beside rejax's PPO run as an A2C, in one process.
 
-    python benchmarks/a2c_peer.py [--rounds 3] [--steps 192000] [--seeds 10] [--eval-every 60]
+    python benchmarks/a2c_peer.py [--rounds 3] [--steps 192000] [--seeds 10]
                                   [--sides rejax,sf,mvd] [--out benchmarks/results/a2c_peer.md]
 
 Both sides: gymnax Pendulum-v1 (200-step episodes), --seeds seeds as one jitted, vmapped
@@ -19,9 +19,9 @@ sigma = 1 by the actor's Adam, --steps agent steps per seed.
   truncated; gymnax >= 1.0 returns 6 values). Evaluation: once, after training (eval_freq =
   the whole run), one episode of the clipped mean action per seed.
 - jaxmvd: `Config.a2c` through `jaxmvd.train` (`peer_config`), estimator "sf" (the same
-  gradient as PPO's at ratio 1) and "mvd", grad_variance_samples=0 (no variance probe), the
-  mean-action evaluation episode every --eval-every epochs (an epoch is 25 updates; the last
-  epoch is always evaluated).
+  gradient as PPO's at ratio 1) and "mvd", grad_variance_samples=0 (no variance probe); an
+  epoch is 25 updates and ends with one mean-action evaluation episode (rejax evaluates once;
+  jaxmvd's 60 episodes are run and timed, a small share of an epoch).
 
 Printed per side: agent steps/s (the policy's own env steps), all steps/s (MVD's branch steps
 counted, `Result.env_steps`), the compile seconds, and the final mean-action return, mean and
@@ -64,9 +64,6 @@ def parse(argv=None):
     p.add_argument("--steps", type=int, default=192_000,
                    help="agent steps per seed, a multiple of 3200 (an epoch; default 192000)")
     p.add_argument("--seeds", type=int, default=10, help="seeds (default 10)")
-    p.add_argument("--eval-every", type=int, default=None,
-                   help="jaxmvd's evaluation episode every this many epochs (default: only the "
-                        "last epoch's, as rejax's single evaluation)")
     p.add_argument("--sides", default=",".join(SIDES),
                    help=f"comma list of {', '.join(SIDES)} (default all)")
     p.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "a2c_peer.md"),
@@ -82,29 +79,23 @@ def parse(argv=None):
     bad = [s for s in args.sides if s not in SIDES]
     if bad or not args.sides:
         p.error(f"--sides={','.join(args.sides)!r}: allowed {', '.join(SIDES)}")
-    epochs = args.steps // per_epoch
-    if args.eval_every is None:
-        args.eval_every = epochs
-    if args.eval_every < 1:
-        p.error(f"--eval-every={args.eval_every} must be >= 1")
     return args
 
 
 # ----------------------------------------------------------------------------------------------
 # jaxmvd's side
 # ----------------------------------------------------------------------------------------------
-def peer_config(estimator: str, steps: int, seeds: int, eval_every: int = 1):
+def peer_config(estimator: str, steps: int, seeds: int):
     """`Config.a2c` at the comparison's settings (see the module's docstring)."""
     from jaxmvd import Config
     epochs = steps // (NUM_ENVS * ROLLOUT * (-(-200 // ROLLOUT)))
-    extra = {} if eval_every == 1 else dict(eval_every=eval_every)
     return Config.a2c(f"gymnax:{ENV_ID}", estimator, num_seeds=seeds, epochs=epochs,
                       num_envs=NUM_ENVS, rollout_length=ROLLOUT, hidden=HIDDEN,
                       activation="tanh", actor_lr=LR, critic_lr=LR, gamma=GAMMA,
                       gae_lambda=LAMBDA, normalize_advantage=True, max_grad_norm=None,
                       bootstrap_on_truncation=False, critic_first=False,
                       sigma_schedule="learn", sigma_init=SIGMA_INIT, sigma_final=SIGMA_FLOOR,
-                      sigma_lr=LR, grad_variance_samples=0, **extra)
+                      sigma_lr=LR, grad_variance_samples=0)
 
 
 def run_ours(cfg, key: int = 0) -> dict:
@@ -207,7 +198,7 @@ def table(rows: dict, args, load: tuple) -> str:
     import jax
     lines = [f"# A2C beside rejax's PPO-as-A2C (`benchmarks/a2c_peer.py`)", "",
              f"`python benchmarks/a2c_peer.py --rounds {args.rounds} --steps {args.steps} "
-             f"--seeds {args.seeds} --eval-every {args.eval_every}`", "",
+             f"--seeds {args.seeds}`", "",
              f"{cpu_model()}, {jax.device_count()} CPU devices; load average (1 min) "
              f"{load[0]:.2f} before, {load[1]:.2f} after. gymnax {ENV_ID}, {args.seeds} seeds x "
              f"{args.steps} agent steps, 16 envs x 8 steps per update; medians over "
@@ -237,7 +228,7 @@ def main(argv=None) -> None:
     load0 = os.getloadavg()[0]
     rows = {s: dict(name=NAMES[s], agent_rate=[], all_rate=[], compile_s=None, final=None)
             for s in args.sides}
-    cfgs = {s: peer_config(s, args.steps, args.seeds, args.eval_every)
+    cfgs = {s: peer_config(s, args.steps, args.seeds)
             for s in args.sides if s != "rejax"}
     program = None
     for r in range(args.rounds):

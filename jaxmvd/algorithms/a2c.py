@@ -216,7 +216,8 @@ class A2C(shared.ParamsRunner):
     def memory_per_run(cls, cfg, env) -> list:
         """The weights, the rollout batch (per sample: s, s', a, r, done, trunc, the estimator's
         noise, and per branch its return, discount and last observation), the E envs' states
-        (and their resets) and the probe's draws at them (D + 2 obs + 2 floats each)."""
+        (and their T resets, drawn ahead of the rollout) and the probe's draws at them (D + 2
+        obs + 2 floats each)."""
         obs, d = shared.dims(env)
         k = branch_actions_per_step(cfg, d)
         sample = 2 * obs + 4 * d + 3 + k * (2 + obs)
@@ -224,8 +225,8 @@ class A2C(shared.ParamsRunner):
         return super().memory_per_run(cfg, env) + [
             MemoryPart(f"the rollout batches of num_envs={e} x rollout_length={t} x {sample} "
                        "floats", 4 * e * t * sample, ("num_envs", "rollout_length")),
-            MemoryPart(f"the states of num_envs={e} envs", 4 * e * 2 * (2 * obs + 4),
-                       ("num_envs",)),
+            MemoryPart(f"the states of num_envs={e} envs and their rollout_length={t} resets",
+                       4 * e * (1 + t) * (2 * obs + 4), ("num_envs", "rollout_length")),
             MemoryPart(f"the probe's num_envs={e} x grad_variance_samples={g} draws",
                        4 * e * g * (d + 2 * obs + 2), ("num_envs", "grad_variance_samples"))]
 
@@ -336,8 +337,10 @@ class A2C(shared.ParamsRunner):
         the `step_draws` of key fold_in(fold_in(key, t)'s split, env) and the fresh State of the
         env's reset (from the split of fold_in(fold_in(key, t), 1)), leaves (T, E, ...). The
         same bits as drawing them step by step (threefry is a function of its key alone); drawn
-        in one batch, the step loop runs no PRNG of its own (XLA's CPU backend runs each
-        threefry call as a loop of its own)."""
+        in one batch, they take the step loop's PRNG calls out of it (XLA's CPU backend runs
+        each threefry call as a loop of its own): what stays in the loop is the noise drawn from
+        these keys (drawn ahead too, the steps' arithmetic fuses differently and the results
+        change in the last bits) and the env's own."""
         def one(t):
             k = jax.random.fold_in(key, t)
             draws = jax.vmap(lambda kk: self.step_draws(cfg, kk))(
