@@ -27,7 +27,7 @@ Printed per side: agent steps/s (the policy's own env steps), all steps/s (MVD's
 counted, `Result.env_steps`), the compile seconds, and the final mean-action return, mean and
 95% Student-t interval over the seeds. Rounds run the sides in turn (the order rotated each
 round, every side compiled in round 1); the table gives the medians over rounds of the
-throughput (compile: round 1's). The Markdown table is written whole to --out.
+throughput (compile: round 1's) and of each round's ratio to rejax's rate in that round. The Markdown table is written whole to --out.
 
 Differences that remain (the script cannot remove them):
 - initialisation: rejax's flax Dense layers are LeCun-normal throughout, log std 0; jaxmvd's
@@ -204,12 +204,13 @@ def table(rows: dict, args, load: tuple) -> str:
              f"{args.steps} agent steps, 16 envs x 8 steps per update; medians over "
              f"{args.rounds} interleaved rounds (min-max in brackets).", "",
              "| side | agent steps/s | all steps/s | compile s | final mean-action return "
-             "(95% CI) | vs rejax (agent steps/s) |", "|---|---|---|---|---|---|"]
-    base = statistics.median(rows["rejax"]["agent_rate"]) if "rejax" in rows else None
+             "(95% CI) | vs rejax (agent steps/s, paired by round) |", "|---|---|---|---|---|---|"]
+    base = rows["rejax"]["agent_rate"] if "rejax" in rows else None
     for side, r in rows.items():
         ag, al = r["agent_rate"], r["all_rate"]
         mean, half = t_ci95(r["final"])
-        ratio = f"{statistics.median(ag) / base:.2f}x" if base else "-"
+        # paired: each round's rate over rejax's in the same round (the load drifts)
+        ratio = f"{statistics.median(a / b for a, b in zip(ag, base)):.2f}x" if base else "-"
         lines.append(f"| {r['name']} | {statistics.median(ag):,.0f} ({min(ag):,.0f}-"
                      f"{max(ag):,.0f}) | {statistics.median(al):,.0f} | {r['compile_s']:.1f} | "
                      f"{mean:.1f} ± {half:.1f} | {ratio} |")
