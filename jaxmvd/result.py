@@ -80,6 +80,9 @@ class Result:
     epoch's first update direction (`jaxmvd.algorithms.a2c`).
     env_steps: algorithm "a2c": the env steps of training up to the end of each epoch, branch
     steps included (seed, repeat, epoch; float64, exact); None for "ac".
+    episode_length, eval_length: algorithm "ac": the steps of each epoch's training episode and
+    of its evaluation episode, to the termination or the time limit (seed, repeat, epoch; int32;
+    MountainCar's steps to the goal); None for "a2c", whose envs run across epochs.
     diverged_epoch: (seed, repeat) -> first epoch with a NaN, an inf or a value beyond
     DIVERGENCE_BOUND (|x| > 1e12) in the weights (and log sigma) or the return, -1 if none. actor_weights, critic_weights: final theta and eta, (seed, repeat, F).
     timings: compile_seconds, run_seconds (wall), cpu_seconds (process CPU while running).
@@ -111,6 +114,8 @@ class Result:
     true_return_sigma: Optional[np.ndarray] = None
     critic_value_error: Optional[np.ndarray] = None
     env_steps: Optional[np.ndarray] = None
+    episode_length: Optional[np.ndarray] = None
+    eval_length: Optional[np.ndarray] = None
 
     @classmethod
     def array_fields(cls) -> tuple:

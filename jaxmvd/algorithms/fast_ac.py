@@ -64,8 +64,8 @@ class Carry(NamedTuple):
 
 class StepCarry(NamedTuple):
     """What a step carries: theta and eta as one `BufferedWeights` w, the State s_t, its RBF
-    factors g, mu = theta . phi(s_t), v = V_eta(s_t), sigma, alive (1 until the episode ends)
-    and the return so far."""
+    factors g, mu = theta . phi(s_t), v = V_eta(s_t), sigma, alive (1 until the episode ends),
+    the return so far and the steps taken."""
     w: Any
     state: Any
     g: Any
@@ -74,6 +74,7 @@ class StepCarry(NamedTuple):
     sigma: Any
     alive: Any
     ret: Any
+    steps: Any
 
 
 class BlockCarry(NamedTuple):
@@ -89,6 +90,7 @@ class BlockCarry(NamedTuple):
     sigma: Any
     alive: Any
     ret: Any
+    steps: Any
 
 
 class FastAC(Runner):
@@ -135,7 +137,7 @@ class FastAC(Runner):
         applies to them too): d/dlog sigma = sigma d/dsigma, clipped, then sigma >= sigma_final.
         The new sigma acts from the next step on.
         """
-        w, state, g, mu, v, sigma, alive, ret = carry
+        w, state, g, mu, v, sigma, alive, ret, steps = carry
         t, slot, eps, noise, std_noise = xs     # the step's random numbers, drawn up front
         alive = alive * (t < self.length)       # steps that pad the last block do nothing
         e, learn = est.get(cfg.estimator), learns_sigma(cfg)
@@ -201,15 +203,17 @@ class FastAC(Runner):
         if cfg.probe == "mixed":  # static: keep the episode's last live state for the probe
             nxt = jax.tree.map(lambda n, s: jnp.where(alive > 0, n, s), nxt, state)
         ret = ret + alive * nxt.reward
+        steps = steps + (alive > 0)
         alive = alive * (1.0 - nxt.done)        # a terminated episode stops learning
-        return StepCarry(w, nxt, g_next[0], mu, v, sigma, alive, ret), None
+        return StepCarry(w, nxt, g_next[0], mu, v, sigma, alive, ret, steps), None
 
     def episode(self, cfg, rbf, sigma, theta, eta, state, key):
         """for t in episode length: the steps, in blocks of BLOCK whose updates are buffered.
 
         Step t's key is fold_in(key, t), split into the action's and the mean MVD's keys; a
         learned sigma's MVD draws (M, N) from fold_in(step key, 2), the next stream after them.
-        Returns theta, eta, sigma (changed only when learned) and the episode's return."""
+        Returns theta, eta, sigma (changed only when learned), the episode's return, its last
+        State and its steps."""
         blocks = -(-self.length // BLOCK)
         t = jnp.arange(blocks * BLOCK)
         k_step = jax.vmap(lambda i: jax.random.fold_in(key, i))(t)
@@ -229,11 +233,12 @@ class FastAC(Runner):
             block_xs = jax.tree.map(lambda x: jax.lax.dynamic_index_in_dim(x, c.b,
                                                                            keepdims=False), xs)
             s, _ = jax.lax.scan(lambda sc, x: self.step(cfg, rbf, sigma, sc, x),
-                                StepCarry(w, c.state, c.g, c.mu, c.v, c.sigma, c.alive, c.ret),
+                                StepCarry(w, c.state, c.g, c.mu, c.v, c.sigma, c.alive, c.ret,
+                                          c.steps),
                                 block_xs)
             theta, eta = s.w.flush(rbf)
             return BlockCarry(c.b + 1, theta, eta, s.state, s.g, s.mu, s.v, s.sigma, s.alive,
-                              s.ret)
+                              s.ret, s.steps)
 
         def running(c: BlockCarry):             # stop once the episode has terminated
             return (c.b < blocks) & (c.alive > 0)
@@ -241,10 +246,10 @@ class FastAC(Runner):
         zero = jnp.zeros((), jnp.float32)
         g = rbf.factors(state.obs)
         init = BlockCarry(0, theta, eta, state, g, rbf.dot(theta, g), rbf.dot(eta, g), sigma,
-                          zero + 1.0, zero)
+                          zero + 1.0, zero, jnp.zeros((), jnp.int32))
         end = jax.lax.while_loop(running, block, init)
         # end.state: the State the episode ended in (probe "mixed")
-        return end.theta, end.eta, end.sigma, end.ret, end.state
+        return end.theta, end.eta, end.sigma, end.ret, end.state, end.steps
 
     def probe(self, cfg, rbf, theta, eta, state, sigma, key, origin=None):
         """Variance (ddof=1) of grad_variance_samples estimates of dJ/dmu at `state`, nothing
@@ -274,15 +279,16 @@ class FastAC(Runner):
         return mean_var, jnp.var(draws, ddof=1), extra
 
     def evaluate(self, cfg, rbf, theta, key):
-        """One episode with the mean action mu(s) (Algorithm 1/2: "Evaluate policy")."""
+        """One episode with the mean action mu(s) (Algorithm 1/2: "Evaluate policy"): its
+        return and steps."""
         def body(carry):
             t, state, alive, ret = carry
             nxt = self.env.step(state, jnp.reshape(rbf.dot(theta, rbf.factors(state.obs)), (1,)))
             return t + 1, nxt, alive * (1.0 - nxt.done), ret + alive * nxt.reward
         zero = jnp.zeros((), jnp.float32)
-        _, _, _, ret = jax.lax.while_loop(lambda c: (c[0] < self.length) & (c[2] > 0), body,
-                                          (0, self.env.reset(key), zero + 1.0, zero))
-        return ret
+        steps, _, _, ret = jax.lax.while_loop(lambda c: (c[0] < self.length) & (c[2] > 0), body,
+                                              (0, self.env.reset(key), zero + 1.0, zero))
+        return ret, steps
 
     def feature_count(self, cfg):
         """The RBF features per weight vector (the Result's env_info)."""
@@ -320,14 +326,15 @@ class FastAC(Runner):
         if probing:
             grad_var, sigma_grad_var, probe_extra = self.probe(cfg, rbf, theta, eta, state,
                                                                sigma, k_probe, origin)
-        theta, eta, sigma_end, ret, final = self.episode(cfg, rbf, sigma, theta, eta, state,
-                                                         k_steps)
-        eval_ret = self.evaluate(cfg, rbf, theta, k_eval)
+        theta, eta, sigma_end, ret, final, steps = self.episode(cfg, rbf, sigma, theta, eta,
+                                                                state, k_steps)
+        eval_ret, eval_steps = self.evaluate(cfg, rbf, theta, k_eval)
         finite = within_bound(ret, theta, eta)
         # Named per-epoch outputs: each becomes a Result field of that name ("finite" becomes
         # diverged_epoch).
         out = dict(returns=ret, eval_returns=eval_ret, finite=finite,
-                   sigma=jnp.asarray(sigma, jnp.float32))
+                   sigma=jnp.asarray(sigma, jnp.float32), episode_length=steps,
+                   eval_length=jnp.asarray(eval_steps, jnp.int32))
         if probing:
             out.update(grad_variance=grad_var, **probe_extra)
         if learn:

@@ -107,8 +107,8 @@ class Carry(NamedTuple):
 
 
 class StepCarry(NamedTuple):
-    """What a step carries: the step index t, the parameters, sigma, the State s_t, alive (1
-    until the episode ends), the return so far, the sum of the actor's ascent directions
+    """What a step carries: the step index t (returned by `episode`: its steps), the
+    parameters, sigma, the State s_t, alive (1 until the episode ends), the return so far, the sum of the actor's ascent directions
     (None where nothing sums them) and, in the truth probe under "critic", the sums of
     (V(s_t) - V^pi_t(s_t))^2 and V^pi_t(s_t)^2 over the steps (else None)."""
     t: Any
@@ -370,8 +370,9 @@ class GeneralAC(shared.ParamsRunner):
         weights = rec["alive"] * (cfg.gamma ** ts if frozen else 1.0)
         g_sum = jax.tree.map(lambda d: jnp.tensordot(weights, d, axes=1), directions)
         ret = jnp.sum(rec["reward"])
+        steps = jnp.sum(rec["alive"] > 0).astype(jnp.int32)   # the episode's steps
         if frozen:
-            return StepCarry(length, params, sigma, last, alive, ret, g_sum)
+            return StepCarry(steps, params, sigma, last, alive, ret, g_sum)
         plain = g_sum
         theta, a_st = ascend(a_tx, cfg.actor_lr, theta, a_st, plain)
         if learn:  # the std's signals from the same returns and branches, one step too
@@ -395,7 +396,7 @@ class GeneralAC(shared.ParamsRunner):
         (eta, c_st), _ = jax.lax.scan(td, (eta, c_st), (rec["obs"], ts, rec["reward"],
                                                        rec["done"], rec["next_obs"],
                                                        rec["alive"]))
-        return StepCarry(length, Params(theta, eta, a_st, c_st, log_sigma, s_st), sigma, last,
+        return StepCarry(steps, Params(theta, eta, a_st, c_st, log_sigma, s_st), sigma, last,
                          alive, ret, g_sum)
 
     # --- the probes -----------------------------------------------------------------------------
@@ -483,9 +484,10 @@ class GeneralAC(shared.ParamsRunner):
         end = self.episode(cfg, nets, txs, start, state, sigma, k_steps)
         params, ret, g_sum = end.params, end.ret, end.g_sum
         theta, eta = params.theta, params.eta
-        eval_ret = shared.evaluate(self, nets[0], theta, k_eval)
+        eval_ret, eval_steps = shared.evaluate(self, nets[0], theta, k_eval)
         out = dict(returns=ret, eval_returns=eval_ret, finite=within_bound(ret, theta, eta),
-                   sigma=shared.shape_action(self, sigma))
+                   sigma=shared.shape_action(self, sigma),
+                   episode_length=jnp.asarray(end.t, jnp.int32), eval_length=eval_steps)
         if probing:
             out.update(grad_variance=jnp.sum(var), grad_variance_per_action=var, **extra)
         if self.truth:  # the training episode's summed direction against the truth

@@ -201,15 +201,15 @@ def true_gradient(run, cfg, theta, sigma):
 
 
 def evaluate(run, actor, theta, key):
-    """One episode with the mean action mu(s) ("Evaluate policy")."""
+    """One episode with the mean action mu(s) ("Evaluate policy"): its return and steps."""
     def body(c):
         t, state, alive, ret = c
         nxt = run.env.step(state, actor.apply(theta, state.obs))
         return t + 1, nxt, alive * (1.0 - nxt.done), ret + alive * nxt.reward
     zero = jnp.zeros((), jnp.float32)
-    _, _, _, ret = jax.lax.while_loop(lambda c: (c[0] < run.length) & (c[2] > 0), body,
-                                      (0, run.env.reset(key), zero + 1.0, zero))
-    return ret
+    steps, _, _, ret = jax.lax.while_loop(lambda c: (c[0] < run.length) & (c[2] > 0), body,
+                                          (0, run.env.reset(key), zero + 1.0, zero))
+    return ret, jnp.asarray(steps, jnp.int32)
 
 
 __all__ = ["Params", "ParamsRunner", "INIT_STREAM", "Q_DRAW_STREAM", "dims", "critic_input", "timed_value_fn",
