@@ -209,3 +209,21 @@ def test_reward_against_cpu_cuts_a_bar_wider_than_the_axis(figure):
     assert any(t.startswith("±") for t in _texts(ax)) and _triangles(ax)
     assert len(ax.get_legend().get_texts()) == 4
     assert all(len(ln.get_xdata()) <= 1 for ln in ax.get_lines())   # no configurations joined
+
+
+def test_snr_figure_draws_the_zero_mean_level(figure):
+    """grad_snr.png: a dotted line at what a zero-mean estimator reads with N draws (the
+    geometric mean over runs of |mean| / std, ~0.18 at N = 10), checked against an independent
+    draw of that statistic, so that an SNR at the noise floor is not read as a signal."""
+    res = _fake(grad_variance_samples=10)
+    res = dataclasses.replace(res, grad_snr=np.full(res.returns.shape, 0.3))
+    plots.plot_grad_snr([res], "unused.png")
+    ax = figure["fig"].axes[0]
+    floors = [ln for ln in ax.get_lines() if ln.get_linestyle() == ":"]
+    assert len(floors) == 1
+    rng = np.random.default_rng(123)
+    x = rng.standard_normal((40000, 10))
+    expected = np.exp(np.mean(np.log(np.abs(x.mean(1)) / x.std(1, ddof=1))))
+    assert abs(floors[0].get_ydata()[0] - expected) < 0.04 * expected   # two Monte Carlo draws
+    labels = ax.get_legend_handles_labels()[1]
+    assert any("zero-mean" in t and "N = 10" in t for t in labels), labels

@@ -6,6 +6,7 @@ refused in one line."""
 from __future__ import annotations
 
 import json
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -75,9 +76,13 @@ def test_variance_figure_of_a_probe_off_result_says_so(tmp_path):
 
     off = train(CONFIGS["fast"].replace(grad_variance_samples=0), 0)   # compiled above
     fig, ax = plt.subplots()
-    plots.draw_log_variance([off], ax, "grad_variance")
-    texts = [t.get_text() for t in ax.texts] + [ax.get_legend().get_title().get_text()]
+    with warnings.catch_warnings():   # no legend of no lines (matplotlib's "No artists")
+        warnings.simplefilter("error")
+        plots.draw_log_variance([off], ax, "grad_variance")
+    assert ax.get_legend() is None
+    texts = [t.get_text() for t in ax.texts]
     assert any("grad_variance_samples=0" in t for t in texts), texts
+    assert any("not drawn" in t for t in texts), texts
     plt.close(fig)
 
 

@@ -236,13 +236,37 @@ def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, tit
     ax.set_ylabel(f"{quantity} ({cfg.grad_variance_samples} {'episode ' * (attr == 'grad_snr_norm')}"
                   "estimates)")
     ax.grid(alpha=0.3)
-    # below the axes, so that it covers no curve
-    ax.legend(fontsize="x-small", loc="upper center", bbox_to_anchor=(0.5, -0.16),
-              ncol=2 if len(names) > 1 else 1, title=caption, title_fontsize="x-small",
-              frameon=False)
+    if attr == "grad_snr" and drawn:   # what a zero-mean estimator reads: not a signal
+        dim = int(np.prod(np.shape(cfg_sigma(drawn[0][0]))[3:], dtype=int))
+        floor = zero_mean_snr(cfg.grad_variance_samples, dim)
+        ax.axhline(floor, color="0.35", linestyle=":", linewidth=1.0,
+                   label=f"a zero-mean estimator's level, {floor:.2f} (Gaussian draws, "
+                         f"N = {cfg.grad_variance_samples})")
+    if drawn:  # below the axes, so that it covers no curve
+        ax.legend(fontsize="x-small", loc="upper center", bbox_to_anchor=(0.5, -0.16),
+                  ncol=2 if len(names) > 1 else 1, title=caption, title_fontsize="x-small",
+                  frameon=False)
+    else:      # no line to name: the caption alone, where the legend would be
+        ax.text(0.5, -0.16, caption, transform=ax.transAxes, ha="center", va="top",
+                fontsize="x-small")
 
 
-__all__ = ["plot_grad_variance", "plot_sigma_grad_variance", "BULK_PERCENTILES", "BULK_PAD",
+def cfg_sigma(result):
+    """The Result's sigma array (seed, repeat, epoch[, D]): its trailing axes are the action's."""
+    return result.sigma if result.sigma is not None else np.zeros((1, 1, 1))
+
+
+def zero_mean_snr(n: int, dim: int = 1, repeats: int = 20000) -> float:
+    """The geometric mean over runs (as the SNR lines are drawn) of ||mean|| / sqrt(tr Cov)
+    from n draws of a zero-mean estimator (isotropic Gaussian draws in dim coordinates; for one
+    coordinate |mean| / std): the level an SNR line reads with no signal at all, about
+    0.53 sqrt(dim) / sqrt(n) for large n, not 0. Monte Carlo, a fixed seed."""
+    x = np.random.default_rng(0).standard_normal((repeats, n, dim))
+    ratio = np.linalg.norm(x.mean(axis=1), axis=-1) / np.sqrt(x.var(axis=1, ddof=1).sum(-1))
+    return float(np.exp(np.mean(np.log(ratio))))
+
+
+__all__ = ["plot_grad_variance", "plot_sigma_grad_variance", "zero_mean_snr", "BULK_PERCENTILES", "BULK_PAD",
            "bulk_log_limits", "clipped_text", "plot_grad_snr", "plot_unbiased_grad_variance",
            "has_truth", "plot_gradient_truth", "differs_from_signal", "LOG_LINES",
            "draw_log_variance"]
