@@ -2,6 +2,7 @@
 
     python -m jaxmvd.omission                        # writes docs/omission/ (--out DIR to choose)
     python -m jaxmvd.omission --tasks lqr --seeds 3 --budget-scale 0.1 --out /tmp/o   # quick
+    python -m jaxmvd.omission --q-sources critic --ablations "no GAE,all off" ...       # fewer cells
 
 The batched advantage actor-critic (`Config.a2c`, `jaxmvd.algorithms.a2c`) with SF or MVD, on Pendulum-v1,
 MountainCarContinuous-v0, gymnax's Reacher-misc (2 actions; needs the `envs` extra) and the 4-D
@@ -17,9 +18,16 @@ annealed 0.5 -> 0.1), each technique is removed in turn, then all of them at onc
     no annealing      sigma_final = sigma_init: sigma fixed at 0.5
     all off           every applicable one of the above
 
+Each of these is run with each value source (`--q-sources`, `omission_report.Q_SOURCES`): the
+actor's Q from the learned critic ("critic": SF's GAE advantage, MVD's branches r + gamma V(s'))
+and from rollouts ("rollout": SF's return to the rollout's end, MVD's branches continued for
+ROLLOUT_HORIZON = 5 steps under the policy, then the critic's bootstrap); each rollout full
+baseline is compared with the critic's too, in the same Holm family, and the answer says which
+conclusions change with the value source (`omission_text.source_text`).
+
 Every cell of a task has the same budget of env steps per run, the branches' steps included
 (`jaxmvd.algorithms.a2c.epochs_for_budget`: MVD, which steps 1 + 2D envs per step, gets 1/(1 + 2D) of SF's
-updates). The actor's step size of each estimator and task is chosen by a pilot on the full
+updates). The actor's step size of each estimator, value source and task is chosen by a pilot on the full
 baseline (`--pilot-lrs`, PILOT_SEEDS seeds from root key seed + PILOT_KEY; best final return),
 then kept for its ablations. The final return of a run is the mean training return over the
 last LAST_FRACTION of its epochs; each ablation is compared with its full baseline by Welch's
@@ -46,12 +54,18 @@ from jaxmvd.cli import (Parser, UsageError, add_compile_cache_flag, answer_usage
                         comma_list, parse_float, parse_int)
 # the study's definitions, numbers, figures and text (importable from here too)
 from jaxmvd.omission_report import (RBF, TASKS, TITLES, ESTIMATORS, ABLATIONS, NOT_APPLICABLE,
-                                    TECHNIQUE, PILOT_LRS, PILOT_SEEDS, PILOT_KEY, LAST_FRACTION,
-                                    ALPHA, MIN_EPOCHS, POWER, EFFECT_OF_INTEREST, SMOKE_SEEDS,
+                                    TECHNIQUE, Q_SOURCES, ROLLOUT_HORIZON, PILOT_LRS, PILOT_SEEDS,
+                                    PILOT_KEY, LAST_FRACTION, ALPHA, MIN_EPOCHS, POWER,
+                                    EFFECT_OF_INTEREST, SMOKE_SEEDS, value_source, by_source,
                                     last_epochs, final_units, holm, mde, inconclusive, verdict,
                                     mean_ci, cosine_units, tabulate, plot_ablations, plot_cosines,
-                                    plot_curves, answers, answer_text, rule_text, is_smoke,
-                                    smoke_text, uncorrected_text, estimators_text, omission_md)
+                                    plot_curves)
+from jaxmvd.omission_text import (answers, answer_text, source_changes, source_text,
+                                  sources_text, rule_text, is_smoke, smoke_text, uncorrected_text,
+                                  estimators_text, omission_md)
+
+# the ablations --ablations may name (the full baseline is always run)
+REMOVABLE = tuple(list(ABLATIONS)[1:] + ["all off"])
 
 
 def build_parser():
@@ -78,6 +92,12 @@ def build_parser():
     parser.add_argument("--pilot-lrs", default=",".join(f"{x:g}" for x in PILOT_LRS),
                         metavar="LR[,LR...]", help="the pilot's actor_lr grid (default: "
                         f"{','.join(f'{x:g}' for x in PILOT_LRS)})")
+    parser.add_argument("--q-sources", default=",".join(Q_SOURCES), metavar="Q[,Q...]",
+                        help=f"comma list of value sources ({', '.join(Q_SOURCES)}; default: "
+                             "all)")
+    parser.add_argument("--ablations", default=",".join(REMOVABLE), metavar="NAME[,NAME...]",
+                        help=f"comma list of ablations beside the full baseline "
+                             f"({', '.join(REMOVABLE)}; default: all)")
     parser.add_argument("--replace", action="store_true",
                         help="replace an existing output folder (else it is an error)")
     # one jitted chunk per cell: a ragged last chunk would compile a second program
@@ -101,6 +121,18 @@ def _task(text):
     return text
 
 
+def _q_source(text):
+    if text not in Q_SOURCES:
+        raise argparse.ArgumentTypeError(f"{text!r} is unknown; allowed: {', '.join(Q_SOURCES)}")
+    return text
+
+
+def _ablation(text):
+    if text not in REMOVABLE:
+        raise argparse.ArgumentTypeError(f"{text!r} is unknown; allowed: {', '.join(REMOVABLE)}")
+    return text
+
+
 def _positive_lr(text):
     x = parse_float(text)
     if not math.isfinite(x) or x <= 0:
@@ -113,6 +145,8 @@ def check_flags(args) -> None:
     cells after)."""
     _parse_list(args.tasks, "--tasks", _task)
     _parse_list(args.pilot_lrs, "--pilot-lrs", _positive_lr)
+    _parse_list(args.q_sources, "--q-sources", _q_source)
+    _parse_list(args.ablations, "--ablations", _ablation)
     if args.seeds < 2:
         raise UsageError("--seeds", f"seeds={args.seeds}: Welch's test needs at least 2")
     if not math.isfinite(args.budget_scale) or args.budget_scale <= 0:
@@ -139,9 +173,11 @@ from jaxmvd.trainer import check  # noqa: E402
 # ----------------------------------------------------------------------------------------------
 # Cells
 # ----------------------------------------------------------------------------------------------
-def base_config(task: str, estimator: str, seeds: int) -> Config:
+def base_config(task: str, estimator: str, seeds: int, q: str = "critic") -> Config:
+    """The full baseline of `estimator` on `task` with the actor's Q from `q`."""
     env, overrides, _ = TASKS[task]
-    return Config.a2c(env, estimator, num_seeds=seeds, num_repeats=1, **overrides)
+    return Config.a2c(env, estimator, num_seeds=seeds, num_repeats=1, **overrides,
+                      **value_source(q, estimator))
 
 
 def ablated(cfg: Config, ablation: str, estimator: str):
@@ -170,6 +206,9 @@ def main(argv=None) -> int:
         check_flags(args)
         tasks = _parse_list(args.tasks, "--tasks", _task)
         lrs = _parse_list(args.pilot_lrs, "--pilot-lrs", _positive_lr)
+        qs = _parse_list(args.q_sources, "--q-sources", _q_source)
+        qs = tuple(q for q in Q_SOURCES if q in qs)
+        removed = set(_parse_list(args.ablations, "--ablations", _ablation))
         out = Path(args.out or "docs/omission")
         if not args.replace:
             check_out(out)
@@ -181,14 +220,16 @@ def main(argv=None) -> int:
             except ImportError as err:
                 raise UsageError("--tasks", f"task {task!r} ({name}): {err}") from None
             budgets[task] = max(1, int(round(budget * args.budget_scale)))
-        cells = {}   # (task, estimator, ablation) -> Config
+        cells = {}   # (task, estimator, ablation, q_source) -> Config
         for task in tasks:
-            for k in ESTIMATORS:
-                full = base_config(task, k, args.seeds)
-                for ab in list(ABLATIONS) + ["all off"]:
-                    cfg = ablated(full, ab, k)
-                    if cfg is not None:
-                        cells[task, k, ab] = with_budget(cfg, env_of[task], budgets[task])
+            for q in qs:
+                for k in ESTIMATORS:
+                    full = base_config(task, k, args.seeds, q)
+                    for ab in ["full"] + [ab for ab in REMOVABLE if ab in removed]:
+                        cfg = ablated(full, ab, k)
+                        if cfg is not None:
+                            cells[task, k, ab, q] = with_budget(cfg, env_of[task],
+                                                                budgets[task])
         for cfg in cells.values():
             try:
                 check(cfg)
@@ -200,26 +241,27 @@ def main(argv=None) -> int:
     start = time.perf_counter()
     try:
         with terminate_as_interrupt():
-            # Pilot: each estimator's actor_lr on each task's full baseline, the lr grid as
-            # one sweep (one computation: the lrs are lanes beside the seeds).
+            # Pilot: each estimator's actor_lr on each task's full baseline per value source,
+            # the lr grid as one sweep (one computation: the lrs are lanes beside the seeds).
             pilot, chosen = {}, {}
-            pilot_keys = [(task, k) for task in tasks for k in ESTIMATORS]
-            for i, (task, k) in enumerate(pilot_keys):
-                cfg = cells[task, k, "full"].replace(num_seeds=PILOT_SEEDS)
-                print(f"[pilot {i + 1}/{len(pilot_keys)}] {task} {k}: actor_lr "
+            pilot_keys = [(task, k, q) for task in tasks for q in qs for k in ESTIMATORS]
+            for i, (task, k, q) in enumerate(pilot_keys):
+                cfg = cells[task, k, "full", q].replace(num_seeds=PILOT_SEEDS)
+                print(f"[pilot {i + 1}/{len(pilot_keys)}] {task} {k} {q}: actor_lr "
                       f"{', '.join(f'{lr:g}' for lr in lrs)} x {PILOT_SEEDS} seeds x "
                       f"{cfg.epochs} epochs", file=sys.stderr, flush=True)
                 grid = sweep(cfg, jax.random.key(args.seed + PILOT_KEY), actor_lr=list(lrs),
                              chunk_epochs=args.chunk_epochs)
-                pilot[task, k] = {lr: mean_ci(final_units(grid.point(actor_lr=lr)))[0]
+                pilot[task, k, q] = {lr: mean_ci(final_units(grid.point(actor_lr=lr)))[0]
                                   for lr in lrs}
             for key, row in pilot.items():
                 finite = {lr: x for lr, x in row.items() if math.isfinite(x)}
                 chosen[key] = max(finite, key=finite.get) if finite else lrs[0]
             keys = list(cells)
-            cfgs = [cells[key].replace(actor_lr=chosen[key[0], key[1]]) for key in keys]
+            cfgs = [cells[key].replace(actor_lr=chosen[key[0], key[1], key[3]]) for key in keys]
             res = train_cells(cfgs, args.seed, args.chunk_epochs,
-                              prefix=lambda i: f"[{i + 1}/{len(keys)}] {keys[i][2]} ")
+                              prefix=lambda i: f"[{i + 1}/{len(keys)}] {keys[i][3]} "
+                                               f"{keys[i][2]} ")
             results = dict(zip(keys, res))
             rows = tabulate(results)
 
@@ -233,10 +275,14 @@ def main(argv=None) -> int:
                 write_json(tmp / "summary.json", dict(
                     cells={"/".join(key): dict(rows[key], summary=results[key].summary())
                            for key in keys},
-                    answers={f"{k}/{ab}": v for (k, ab), v in answers(rows, tasks).items()},
-                    pilot={f"{t}/{k}": {f"{lr:g}": x for lr, x in row.items()}
-                           for (t, k), row in pilot.items()},
-                    chosen_actor_lr={f"{t}/{k}": lr for (t, k), lr in chosen.items()},
+                    answers={f"{q}/{k}/{ab}": v for q in qs for (k, ab), v in
+                             answers(by_source(rows, q), tasks).items()},
+                    source_changes={f"{q}/{k}": v for q in qs[1:] for k, v in
+                                    source_changes(rows, tasks, q).items()},
+                    pilot={"/".join(key): {f"{lr:g}": x for lr, x in row.items()}
+                           for key, row in pilot.items()},
+                    chosen_actor_lr={"/".join(key): lr for key, lr in chosen.items()},
+                    q_sources=list(qs), rollout_horizon=ROLLOUT_HORIZON,
                     budgets=budgets, seeds=args.seeds, root_seed=args.seed,
                     total_wall_seconds=total, command=command))
                 (tmp / "OMISSION.md").write_text(omission_md(

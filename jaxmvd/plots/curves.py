@@ -40,10 +40,13 @@ def has_env_steps(results: Sequence) -> bool:
 
 
 def draw_returns(results: Sequence, ax, *, window=None, title=None,
-                 env_steps: bool = False) -> None:
+                 env_steps: bool = False, labels=None, styles=None) -> None:
     """The returns panel of `plot_returns`, into the axes `ax`: per epoch, the mean over the CI
     units (each seed's repeats averaged, diverged runs left out) and its 95% band, both under a
-    short centred average (`window` epochs, default `smoothing_window`), which does not lag."""
+    short centred average (`window` epochs, default `smoothing_window`), which does not lag.
+    `labels` and `styles` (one per result) replace the legend's names and the line styles."""
+    labels = list(labels) if labels is not None else [result_label(r) for r in results]
+    styles = list(styles) if styles is not None else [line_style(r) for r in results]
     means, halves, w, drawn = [], [], window, []
     for i, res in enumerate(results):
         kind = res.config.cell_name
@@ -54,15 +57,14 @@ def draw_returns(results: Sequence, ax, *, window=None, title=None,
         mean_s, lo, hi = (centred_mean(v, w) for v in (mean, mean - half, mean + half))
         means.append(mean_s), halves.append((hi - lo) / 2)
         epochs = res.env_steps[0, 0] if env_steps else np.arange(1, len(mean) + 1)
-        drawn.append((res, color, epochs, mean_s, lo, hi))
+        drawn.append((res, color, epochs, mean_s, lo, hi, labels[i], styles[i]))
     cfg = results[0].config
     limits = mean_limits(means, halves)
     ax.set_ylim(limits)
     beyond = []   # the estimators whose band leaves every healthy run's (smoothed) returns
-    for res, color, epochs, mean_s, lo, hi in drawn:
+    for res, color, epochs, mean_s, lo, hi, label, style in drawn:
         band(ax, epochs, lo, hi, color, limits=limits)
-        ax.plot(epochs, mean_s, color=color, linewidth=1.8, linestyle=line_style(res),
-                label=result_label(res))
+        ax.plot(epochs, mean_s, color=color, linewidth=1.8, linestyle=style, label=label)
         runs = res.returns[res.diverged_epoch < 0].reshape(-1, len(mean_s))
         if len(runs):
             with warnings.catch_warnings():
@@ -70,7 +72,7 @@ def draw_returns(results: Sequence, ax, *, window=None, title=None,
                 top, foot = (centred_mean(f(runs, axis=0), 1) for f in (np.nanmax, np.nanmin))
             with np.errstate(invalid="ignore"):
                 if np.any(hi > top + 1e-9 * np.abs(top)) or np.any(lo < foot - 1e-9 * np.abs(foot)):
-                    beyond.append(result_label(res))
+                    beyond.append(label)
     ax.set_title(title or f"{env_label(cfg.env)}: training return\n{runs_text(cfg)}",
                  fontsize="medium")
     ax.set_xlabel("env steps of training (branch steps included)" if env_steps else
