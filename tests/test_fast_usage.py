@@ -30,6 +30,7 @@ USAGE_ERRORS = [
     ("reproduce", ["--grad-variance-samples", "0"], "turns off the variance probe"),
     ("study", ["--pilot-lrs", "1e-4,x"], "--pilot-lrs"),
     ("omission", ["--tasks", "atari"], "argument --tasks"),
+    ("omission", ["--q-sources", "critic,oracle"], "'oracle' is unknown; allowed: critic, rollout"),
     ("truth", ["--envs", "lqr-1d,nope"], "'nope' is unknown; allowed: lqr-1d, lqr-4x2"),
     ("truth", ["--draws", "1"], "draws=1 must be >= 2"),
 ]

@@ -7,7 +7,7 @@ import pytest
 
 import envs
 from jaxmvd import omission
-from jaxmvd.algorithms.a2c import env_steps_per_epoch
+from jaxmvd.algorithms.a2c import env_steps_per_epoch, epochs_for_budget
 
 
 def test_holm_adjustment_by_hand():
@@ -35,6 +35,27 @@ def test_every_ablation_changes_one_thing_and_all_off_changes_all():
         budgeted = omission.with_budget(full, env, 100_000)
         per_epoch = env_steps_per_epoch(budgeted, 2, 30)
         assert budgeted.epochs * per_epoch <= 100_000 < (budgeted.epochs + 1) * per_epoch
+
+
+def test_the_rollout_baselines_and_their_budgets():
+    """"rollout" changes only where Q comes from; MVD's branches then run H = 5 steps, each step
+    costing 1 + 2 D H = 21 env steps on the 2-action LQR (16 envs x 8 steps x 4 updates an
+    epoch), SF's return to the rollout's end none more."""
+    env = envs.make("lqr-4x2")
+    for k in omission.ESTIMATORS:
+        critic, rollout = (omission.base_config("lqr", k, 10, q) for q in omission.Q_SOURCES)
+        changed = {f for f in critic.to_dict() if getattr(rollout, f) != getattr(critic, f)}
+        assert rollout.q_source == "rollout"
+        assert changed == ({"q_source", "branch_horizon"} if k == "mvd" else {"q_source"})
+        for cfg, per_step in ((critic, {"sf": 1, "mvd": 5}[k]),
+                              (rollout, {"sf": 1, "mvd": 21}[k])):
+            budgeted = omission.with_budget(cfg, env, 100_000)
+            assert budgeted.epochs == 100_000 // (16 * 8 * 4 * per_step), (k, cfg.q_source)
+        # an ablation keeps the value source
+        off = omission.ablated(rollout, "all off", k)
+        assert off.q_source == "rollout" and off.branch_horizon == rollout.branch_horizon
+    assert omission.base_config("lqr", "mvd", 10, "rollout").branch_horizon == \
+        omission.ROLLOUT_HORIZON == 5
 
 
 def _row(diff, p_holm):
@@ -65,22 +86,44 @@ def test_answers_follow_the_numbers():
 def test_quick_study_writes_its_folder(tmp_path, capsys):
     out = tmp_path / "om"
     assert omission.main(["--tasks", "lqr", "--seeds", "2", "--budget-scale", "0.03",
-                          "--pilot-lrs", "1e-2", "--out", str(out)]) == 0
+                          "--pilot-lrs", "1e-2", "--ablations", "no baseline,no coupling",
+                          "--out", str(out)]) == 0
     for name in ("OMISSION.md", "summary.json", "fig_ablation_lqr.png", "fig_lqr_cosine.png",
                  "fig_curves.png"):
         assert (out / name).stat().st_size > 0, name
     summary = json.loads((out / "summary.json").read_text())
     cells = summary["cells"]
-    assert "lqr/mvd/no baseline" not in cells and "lqr/sf/no coupling" not in cells
+    # only the ablations asked for, where they apply; both value sources
+    assert set(cells) == {f"lqr/{k}/{ab}/{q}" for q in ("critic", "rollout")
+                          for k, ab in (("sf", "full"), ("sf", "no baseline"), ("mvd", "full"),
+                                        ("mvd", "no coupling"))}
     budget = summary["budgets"]["lqr"]
+    env = envs.make("lqr-4x2")
     for name, row in cells.items():
-        assert row["env_steps"] <= budget and row["summary"]["env_steps"] == row["env_steps"]
+        task, k, ab, q = name.split("/")
+        cfg = omission.ablated(omission.base_config(task, k, 2, q), ab, k)
+        assert row["epochs"] == epochs_for_budget(cfg, env, budget), name
+        assert row["env_steps"] == row["epochs"] * env_steps_per_epoch(cfg, 2, 30)
+        # within the budget, but at least one epoch (MVD rollout's is 10,752 env steps)
+        assert row["env_steps"] <= budget or row["epochs"] == 1, name
+        assert row["summary"]["env_steps"] == row["env_steps"]
+        assert row["q_source"] == q and row["estimator"] == k, name
         assert len(row["final_units"]) == 2 and "cosine_mean" in row
-        if not name.endswith("/full"):
+        if not name.endswith("/full/" + q):
             assert row["p_holm"] >= row["p"] or math.isnan(row["p"])
+    # MVD rollout pays for its branches: 1 + 2 D H = 21 env steps per step against 1 + 2 D = 5
+    per_epoch = {q: cells[f"lqr/mvd/full/{q}"]["env_steps"] / cells[f"lqr/mvd/full/{q}"]["epochs"]
+                 for q in ("critic", "rollout")}
+    assert per_epoch["rollout"] * 5 == per_epoch["critic"] * 21
+    for k in omission.ESTIMATORS:   # rollout against critic, in the Holm family
+        vs = cells[f"lqr/{k}/full/rollout"]["vs_critic"]
+        assert vs["p_holm"] >= vs["p"] and "vs_critic" not in cells[f"lqr/{k}/full/critic"]
+    assert set(summary["pilot"]) == {f"lqr/{k}/{q}" for k in ("sf", "mvd")
+                                     for q in ("critic", "rollout")}
     md = (out / "OMISSION.md").read_text()
-    assert "## Answer" in md and "Holm" in md
-    full = cells["lqr/sf/full"]
+    assert "## Answer" in md and "Holm" in md and "rollout against critic" in md
+    assert "Holm-adjusted over all the study's 6 comparisons" in md   # 4 ablations + 2
+    full = cells["lqr/sf/full/rollout"]
     assert f"{full['final_mean']:.1f} ± {full['final_ci95']:.1f}" in md
     assert "results:" in capsys.readouterr().out
 
@@ -88,7 +131,10 @@ def test_quick_study_writes_its_folder(tmp_path, capsys):
 @pytest.mark.parametrize("argv, flag", [(["--tasks", "atari"], "--tasks"),
                                         (["--seeds", "1"], "--seeds"),
                                         (["--pilot-lrs", "0"], "--pilot-lrs"),
-                                        (["--budget-scale", "-1"], "--budget-scale")])
+                                        (["--budget-scale", "-1"], "--budget-scale"),
+                                        (["--q-sources", "critic,critic"], "--q-sources"),
+                                        (["--q-sources", "oracle"], "--q-sources"),
+                                        (["--ablations", "no fun"], "--ablations")])
 def test_bad_flags_are_one_line_usage_errors(argv, flag, tmp_path, capsys):
     assert omission.main(argv + ["--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
