@@ -26,9 +26,9 @@ baseline is compared with the critic's too, in the same Holm family, and the ans
 conclusions change with the value source (`omission_text.source_text`).
 
 Every cell of a task has the same budget of env steps per run, the branches' steps included
-(`jaxmvd.algorithms.a2c.epochs_for_budget`: MVD, which steps 1 + 2D envs per step, gets 1/(1 + 2D) of SF's
-updates). The actor's step size of each estimator, value source and task is chosen by a pilot on the full
-baseline (`--pilot-lrs`, PILOT_SEEDS seeds from root key seed + PILOT_KEY; best final return),
+(`jaxmvd.algorithms.a2c.epochs_for_budget`: MVD, which steps 1 + 2D envs per step, gets 1/(1 + 2D)
+of SF's updates, and 1/(1 + 2DH) with rollouts of H steps). The actor's step size of each
+estimator, value source and task is chosen by a pilot on the full baseline (`--pilot-lrs`, PILOT_SEEDS seeds from root key seed + PILOT_KEY; best final return),
 then kept for its ablations. The final return of a run is the mean training return over the
 last LAST_FRACTION of its epochs; each ablation is compared with its full baseline by Welch's
 t-test over the seeds, and the p-values are Holm-adjusted over the whole study (the answers use
@@ -40,7 +40,8 @@ epoch's first update direction and the exact gradient (`Result.grad_cosine`) is 
 
 The folder (written whole or not at all; `--replace` swaps an existing one) holds OMISSION.md
 (its answers are generated from the numbers), summary.json (every cell's `Result.summary()`,
-final returns, tests, the pilot) and the figures.
+final returns, tests, the pilot) and the figures. `--ablations` runs a subset of the ablations
+(the full baseline always) and `--q-sources` a subset of the value sources, for quick runs.
 """
 from __future__ import annotations
 
