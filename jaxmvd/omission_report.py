@@ -244,7 +244,7 @@ def _ablation_bars(task: str, rows: dict, value: str, path, ylabel: str, title: 
     import matplotlib.pyplot as plt
     from jaxmvd.plots import color as _color
     names, pairs = ablations_run(rows, task), series(rows, task)
-    fig, ax = plt.subplots(figsize=(max(8.0, 1.3 * len(names) * max(1, len(pairs)) / 2), 4.4))
+    fig, ax = plt.subplots(figsize=(max(8.0, 1.0 + 0.36 * len(names) * len(pairs)), 4.4))
     width = 0.8 / max(1, len(pairs))
     bars = []
     for j, (k, q) in enumerate(pairs):

@@ -172,21 +172,28 @@ def source_text(rows: dict, tasks, q: str = "rollout") -> str:
         lists = []
         for name, word in (("without", "can do without"), ("needs", "needs")):
             if c[name] != o[name]:
-                lists.append(f"{word}: " + ", ".join(f"*{TECHNIQUE[ab]}*" for ab in c[name])
-                             if c[name] else f"{word}: none")
-                lists[-1] += (" with critic, " + (", ".join(f"*{TECHNIQUE[ab]}*"
-                                                            for ab in o[name]) or "none")
-                              + f" with {q}")
-        answer = ("the lists of its answer are the same" if not lists else
-                  "its answer becomes: " + "; ".join(lists))
+                lists.append(f"{word} " + (", ".join(f"*{TECHNIQUE[ab]}*" for ab in c[name])
+                                           or "none") + " with critic, "
+                             + (", ".join(f"*{TECHNIQUE[ab]}*" for ab in o[name]) or "none")
+                             + f" with {q}")
+        if not o["told"]:
+            answer = f"with {q} its answer has no conclusion (every comparison inconclusive)"
+        elif not lists:
+            answer = "the lists of its answer are the same"
+        else:
+            answer = ("its answer's lists differ (each from the comparisons conclusive under its "
+                      "value source): " + "; ".join(lists))
         untold = ""
         if d["untold"]:
+            grouped = {}   # why -> {what: [tasks]}
+            for ab, t, _, _ in d["untold"]:
+                why = ", ".join(f"{src}: {w}" for src, w in (
+                    ("critic", _why(rows, t, k, ab, "critic")), (q, _why(rows, t, k, ab, q))) if w)
+                grouped.setdefault(why, {}).setdefault(_what(ab), []).append(t)
             untold = (f" Not comparable ({len(d['untold'])}, inconclusive under one or both): "
-                      + "; ".join(f"{_what(ab)} on {_names([t])} ("
-                                  + ", ".join(f"{src}: {why}" for src, why in (
-                                      ("critic", _why(rows, t, k, ab, "critic")),
-                                      (q, _why(rows, t, k, ab, q))) if why) + ")"
-                                  for ab, t, _, _ in d["untold"]) + ".")
+                      + "; ".join(f"{why}: " + ", ".join(f"{what} on {_names(ts)}"
+                                                         for what, ts in whats.items())
+                                  for why, whats in grouped.items()) + ".")
         lines.append(f"- **{k.upper()}**, {q} against critic: {head}; {answer}." + untold)
     return "\n".join(lines)
 

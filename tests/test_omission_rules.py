@@ -140,7 +140,7 @@ def test_a_conclusion_that_changes_with_the_value_source_is_reported():
     mvd, sf = _line(text, "mvd"), _line(text, "sf")
     assert ("1 of the 6 comparisons conclusive under both change: without *sigma's annealing* "
             "on LQR 4x2: worse with critic, no detectable difference with rollout") in mvd
-    assert ("needs: *sigma's annealing* with critic, none with rollout") in mvd
+    assert "needs *sigma's annealing* with critic, none with rollout" in mvd
     assert "none of the 6 comparisons conclusive under both changes" in sf
     assert "the lists of its answer are the same" in sf
     # the per-source answers agree with it
@@ -157,8 +157,10 @@ def test_no_change_is_claimed_from_an_inconclusive_comparison():
     assert len(changes["mvd"]["untold"]) == 6
     mvd = _line(omission.source_text(rows, ("lqr",), "rollout"), "mvd")
     assert "no comparison is conclusive under both, so none can be said to change" in mvd
-    assert ("without *sigma's annealing* on LQR 4x2 (rollout: too short: 4 epochs < 10)"
-            in mvd), mvd
+    assert "Not comparable (6, inconclusive under one or both): rollout: too short: 4 epochs " \
+        "< 10: without *GAE(0.95)* on LQR 4x2" in mvd, mvd
+    assert "all off on LQR 4x2." in mvd
+    assert "with rollout its answer has no conclusion (every comparison inconclusive)" in mvd
     assert "worse with critic" not in mvd
 
 
