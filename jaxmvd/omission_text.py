@@ -191,8 +191,8 @@ def source_text(rows: dict, tasks, q: str = "rollout") -> str:
                     ("critic", _why(rows, t, k, ab, "critic")), (q, _why(rows, t, k, ab, q))) if w)
                 grouped.setdefault(why, {}).setdefault(_what(ab), []).append(t)
             untold = (f" Not comparable ({len(d['untold'])}, inconclusive under one or both): "
-                      + "; ".join(f"{why}: " + ", ".join(f"{what} on {_names(ts)}"
-                                                         for what, ts in whats.items())
+                      + "; ".join(", ".join(f"{what} on {_names(ts)}"
+                                            for what, ts in whats.items()) + f" ({why})"
                                   for why, whats in grouped.items()) + ".")
         lines.append(f"- **{k.upper()}**, {q} against critic: {head}; {answer}." + untold)
     return "\n".join(lines)

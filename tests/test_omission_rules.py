@@ -157,9 +157,9 @@ def test_no_change_is_claimed_from_an_inconclusive_comparison():
     assert len(changes["mvd"]["untold"]) == 6
     mvd = _line(omission.source_text(rows, ("lqr",), "rollout"), "mvd")
     assert "no comparison is conclusive under both, so none can be said to change" in mvd
-    assert "Not comparable (6, inconclusive under one or both): rollout: too short: 4 epochs " \
-        "< 10: without *GAE(0.95)* on LQR 4x2" in mvd, mvd
-    assert "all off on LQR 4x2." in mvd
+    assert "Not comparable (6, inconclusive under one or both): without *GAE(0.95)* on LQR " \
+        "4x2, " in mvd, mvd
+    assert "all off on LQR 4x2 (rollout: too short: 4 epochs < 10)." in mvd
     assert "with rollout its answer has no conclusion (every comparison inconclusive)" in mvd
     assert "worse with critic" not in mvd
 
