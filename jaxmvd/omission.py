@@ -247,6 +247,9 @@ def main(argv=None) -> int:
             pilot, chosen = {}, {}
             pilot_keys = [(task, k, q) for task in tasks for q in qs for k in ESTIMATORS]
             for i, (task, k, q) in enumerate(pilot_keys):
+                if len(lrs) == 1:   # one step size given: nothing to choose, no pilot run
+                    pilot[task, k, q] = {lrs[0]: math.nan}
+                    continue
                 cfg = cells[task, k, "full", q].replace(num_seeds=PILOT_SEEDS)
                 print(f"[pilot {i + 1}/{len(pilot_keys)}] {task} {k} {q}: actor_lr "
                       f"{', '.join(f'{lr:g}' for lr in lrs)} x {PILOT_SEEDS} seeds x "

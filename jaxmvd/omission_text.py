@@ -372,14 +372,20 @@ def omission_md(rows, tasks, pilot, chosen, seeds, budgets, total_wall, command,
             "of a coordinate with common random numbers, then the critic's bootstrap, costing "
             "1 + 2DH env steps per step (D actions) against 1 + 2D, so MVD rollout gets fewer "
             "epochs at the same budget. " + HORIZON_TEXT, "",
-            "The actor's step size of each (task, estimator, q_source) is the pilot's best of "
-            + ", ".join(f"{lr:g}" for lr in sorted({lr for row in pilot.values() for lr in row}))
-            + f" ({PILOT_SEEDS} seeds, another root key), kept for the ablations:", ""]
-    out += ["| task | estimator | q_source | " + " | ".join(f"lr {lr:g}" for lr in lrs) + " |",
-            "|---|---|---|" + "---|" * len(lrs)]
-    for (task, k, q), row in pilot.items():
-        out.append(f"| {TITLES[task]} | {k} | {q} | " + " | ".join(
-            "n/a" if not math.isfinite(x) else f"{x:.1f}" for x in row.values()) + " |")
+            ]
+    if len(lrs) == 1:     # --pilot-lrs gave one value: no pilot was run
+        out += [f"The actor's step size is {next(iter(lrs)):g} everywhere (`--pilot-lrs` gave "
+                "one value: no pilot was run)."]
+    else:
+        out += ["The actor's step size of each (task, estimator, q_source) is the pilot's best "
+                "of " + ", ".join(f"{lr:g}" for lr in sorted({lr for row in pilot.values()
+                                                              for lr in row}))
+                + f" ({PILOT_SEEDS} seeds, another root key), kept for the ablations:", ""]
+        out += ["| task | estimator | q_source | " + " | ".join(f"lr {lr:g}" for lr in lrs)
+                + " |", "|---|---|---|" + "---|" * len(lrs)]
+        for (task, k, q), row in pilot.items():
+            out.append(f"| {TITLES[task]} | {k} | {q} | " + " | ".join(
+                "n/a" if not math.isfinite(x) else f"{x:.1f}" for x in row.values()) + " |")
     for task in tasks:
         out += ["", f"## {TITLES[task]}", "", f"![ablations](fig_ablation_{task}.png)"]
         for q in qs:
@@ -415,8 +421,9 @@ def omission_md(rows, tasks, pilot, chosen, seeds, budgets, total_wall, command,
                 out.append(f"| {ab} | " + " | ".join(cells) + " |")
     out += ["", "## Learning curves of the baselines", "", "![curves](fig_curves.png)", "",
             "## Limits", "",
-            f"- One tuned hyperparameter (the actor's step size, from a {len(lrs)}-point pilot); "
-            "the rest are common defaults, not tuned per task, estimator or value source.",
+            ("- No tuned hyperparameter (the actor's step size given); " if len(lrs) == 1 else
+             f"- One tuned hyperparameter (the actor's step size, from a {len(lrs)}-point pilot); ")
+            + "the rest are common defaults, not tuned per task, estimator or value source.",
             "- Budgets are small (see the set-up table): the cells compare early learning, and a "
             "technique that matters only late in training is not seen; MVD with rollouts, whose "
             "branches cost env steps, gets the fewest epochs.",

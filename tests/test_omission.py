@@ -122,6 +122,9 @@ def test_quick_study_writes_its_folder(tmp_path, capsys):
                                      for q in ("critic", "rollout")}
     md = (out / "OMISSION.md").read_text()
     assert "## Answer" in md and "Holm" in md and "rollout against critic" in md
+    # one --pilot-lrs value: nothing to choose, no pilot trained (its values NaN), and said so
+    assert all(x is None for row in summary["pilot"].values() for x in row.values())  # NaN: null
+    assert "no pilot was run" in md and "No tuned hyperparameter" in md
     assert "Holm-adjusted over all the study's 6 comparisons" in md   # 4 ablations + 2
     full = cells["lqr/sf/full/rollout"]
     assert f"{full['final_mean']:.1f} ± {full['final_ci95']:.1f}" in md
