@@ -108,9 +108,10 @@ class Carry(NamedTuple):
 
 class StepCarry(NamedTuple):
     """What a step carries: the step index t (returned by `episode`: its steps), the
-    parameters, sigma, the State s_t, alive (1 until the episode ends), the return so far, the sum of the actor's ascent directions
-    (None where nothing sums them) and, in the truth probe under "critic", the sums of
-    (V(s_t) - V^pi_t(s_t))^2 and V^pi_t(s_t)^2 over the steps (else None)."""
+    parameters, sigma, the State s_t, alive (1 until the episode ends), the return so far, the
+    sum of the actor's ascent directions (None where nothing sums them) and, in the truth probe
+    under "critic", the sums of (V(s_t) - V^pi_t(s_t))^2 and V^pi_t(s_t)^2 over the steps (else
+    None)."""
     t: Any
     params: Params
     sigma: Any

@@ -237,7 +237,8 @@ def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, tit
                   "estimates)")
     ax.grid(alpha=0.3)
     if attr == "grad_snr" and drawn:   # what a zero-mean estimator reads: not a signal
-        dim = int(np.prod(np.shape(cfg_sigma(drawn[0][0]))[3:], dtype=int))
+        sigma = drawn[0][0].sigma     # (seed, repeat, epoch[, D]): D action coordinates
+        dim = 1 if sigma is None or np.ndim(sigma) == 3 else int(np.shape(sigma)[-1])
         floor = zero_mean_snr(cfg.grad_variance_samples, dim)
         ax.axhline(floor, color="0.35", linestyle=":", linewidth=1.0,
                    label=f"a zero-mean estimator's level, {floor:.2f} (Gaussian draws, "
@@ -249,11 +250,6 @@ def draw_log_variance(results: Sequence, ax, attr: str = "grad_variance", *, tit
     else:      # no line to name: the caption alone, where the legend would be
         ax.text(0.5, -0.16, caption, transform=ax.transAxes, ha="center", va="top",
                 fontsize="x-small")
-
-
-def cfg_sigma(result):
-    """The Result's sigma array (seed, repeat, epoch[, D]): its trailing axes are the action's."""
-    return result.sigma if result.sigma is not None else np.zeros((1, 1, 1))
 
 
 def zero_mean_snr(n: int, dim: int = 1, repeats: int = 20000) -> float:
