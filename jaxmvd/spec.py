@@ -181,9 +181,11 @@ def _check_q_source(cfg, base, action_dim: int, length: int) -> None:
 def _general_floats(cfg, env) -> int:
     """The floats of one run's parameters and optimiser states on the general path."""
     obs_dim, action_dim = int(env.observation_size), int(env.action_size)
-    return sum(parametrisations.num_params(name, cfg, obs_dim, out) * (1 + optim.STATE_PER_PARAM[opt])
-               for name, out, opt in ((cfg.policy, action_dim, cfg.actor_optimizer),
-                                      (cfg.critic, 1, cfg.critic_optimizer)))
+    # the critic's input has the time left appended under critic_time (shared.critic_input)
+    return sum(parametrisations.num_params(name, cfg, dim, out) * (1 + optim.STATE_PER_PARAM[opt])
+               for name, dim, out, opt in (
+                   (cfg.policy, obs_dim, action_dim, cfg.actor_optimizer),
+                   (cfg.critic, obs_dim + int(cfg.critic_time), 1, cfg.critic_optimizer)))
 
 
 def weight_bytes(cfg, env) -> int:

@@ -304,3 +304,50 @@ def test_quadratic_critic_holds_the_exact_value():
                 parametrisations.check("quadratic", what, cfg, n, None, None)
             assert "policy='quadratic' is a critic's" in str(err.value)
             assert "\n" not in str(err.value)
+
+
+def test_timed_quadratic_critic_fits_the_time_varying_value():
+    """With critic_time the quadratic critic's features are phi(x) tau^k (k = 0..3, tau the
+    time left, the input's last coordinate): on lqr-4x2 at K = 0, sigma = 0.5, where P_t's
+    curvature grows with the time left, the least-squares fit of the exact V_t over the states
+    of 100 episodes is within 3% (RMS) on 100 fresh episodes' states. A quadratic of the input
+    with tau appended (what the critic was before: no x_i x_j tau term) stays at about 50%."""
+    from jaxmvd import Config, parametrisations
+    env = envs.make("lqr-4x2")
+    n, m, T, gamma = env.observation_size, env.action_size, env.max_episode_steps, 0.99
+    K, b, sigma = np.zeros((m, n)), np.zeros(m), np.full(m, 0.5)
+    cfg = Config.lqr("lqr-4x2", "mvd", "critic", critic="quadratic", critic_time=True)
+    timed = parametrisations.make("quadratic", cfg, n + 1, 1)
+    appended = parametrisations.make("quadratic", Config(), n + 1, 1)
+    assert timed.num_params == parametrisations.num_params("quadratic", cfg, n + 1, 1) == 60
+    assert appended.num_params == 21
+    # the memory check counts the built critic: (10 policy + 60 critic) x (1 + Adam's 2) floats
+    from jaxmvd.spec import weight_bytes
+    assert weight_bytes(cfg, env) == 4 * (10 + 60) * 3 * cfg.num_runs
+    rng = np.random.default_rng(3)
+    A, B = np.asarray(env.A), np.asarray(env.B)
+
+    def states(episodes):   # (x_t, t) of episodes of the policy, each from x_0 ~ N(0, S0)
+        xs, ts = [], []
+        x = rng.multivariate_normal(np.zeros(n), np.asarray(env.S0), size=episodes)
+        for t in range(T):
+            xs.append(x)
+            ts.append(np.full(episodes, t))
+            x = x @ A.T + (x @ K.T + sigma * rng.standard_normal((episodes, m))) @ B.T
+        return np.concatenate(xs), np.concatenate(ts)
+
+    def error(critic, train, test):
+        def feats(x, t):   # the critic's features: its Jacobian in its (linear) weights
+            inputs = jnp.asarray(np.c_[x, (T - t) / T], jnp.float32)
+            jac = jax.vmap(jax.jacfwd(critic.apply), (None, 0))(
+                jnp.zeros((critic.num_params, 1)), inputs)
+            return np.asarray(jac[:, 0, :, 0], np.float64)
+        with jax.enable_x64(True):
+            v_train, v_test = (np.asarray(env.exact_value(K, b, sigma, gamma, t, x))
+                               for x, t in (train, test))
+        w, *_ = np.linalg.lstsq(feats(*train), v_train, rcond=None)
+        return np.sqrt(np.mean((feats(*test) @ w - v_test) ** 2) / np.mean(v_test ** 2))
+
+    train, test = states(100), states(100)
+    assert error(timed, train, test) < 0.03
+    assert error(appended, train, test) > 0.3

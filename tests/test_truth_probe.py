@@ -83,5 +83,5 @@ def test_critic_time_appends_the_time_left():
     np.testing.assert_array_equal(shared.critic_input(cfg.replace(critic_time=False), obs, 15,
                                                       20), obs)
     run = runner_for(cfg, envs.make("lqr-1d"))
-    assert shared.nets(run, cfg)[1].num_params == 6       # (x, tau): 3 squares, 2 linear, 1
+    assert shared.nets(run, cfg)[1].num_params == 12   # (x^2, x, 1) x (1, tau, tau^2, tau^3)
     assert shared.nets(run, cfg.replace(critic_time=False))[1].num_params == 3
