@@ -485,7 +485,7 @@ class A2C(shared.ParamsRunner):
             one_update, (start, carry.envs, first), jnp.arange(self.updates))
         ret = jnp.sum(ended_sum) / jnp.maximum(jnp.sum(ended_count), 1.0)
         theta, eta, log_sigma = params.theta, params.eta, params.log_sigma
-        eval_ret, _ = shared.evaluate(self, nets[0], theta, k_eval)
+        eval_ret, _ = shared.evaluate(self, nets[0].apply, theta, k_eval)
         out = dict(returns=ret, eval_returns=eval_ret, finite=within_bound(ret, theta, eta),
                    sigma=shared.shape_action(self, sigma))
         if probing:

@@ -24,7 +24,7 @@ import numpy as np
 from jaxmvd import diagnostics
 from jaxmvd import estimators as est
 from jaxmvd.algorithms.base import Runner
-from jaxmvd.algorithms.shared import actor_scale, probes_variance
+from jaxmvd.algorithms.shared import actor_scale, evaluate, probes_variance
 from jaxmvd.buffered import BufferedWeights
 from jaxmvd.features import RBF
 from jaxmvd.result import within_bound
@@ -278,18 +278,6 @@ class FastAC(Runner):
             cfg.estimator, q, mu, sigma, k, baseline=v))(keys)
         return mean_var, jnp.var(draws, ddof=1), extra
 
-    def evaluate(self, cfg, rbf, theta, key):
-        """One episode with the mean action mu(s) (Algorithm 1/2: "Evaluate policy"): its
-        return and steps."""
-        def body(carry):
-            t, state, alive, ret = carry
-            nxt = self.env.step(state, jnp.reshape(rbf.dot(theta, rbf.factors(state.obs)), (1,)))
-            return t + 1, nxt, alive * (1.0 - nxt.done), ret + alive * nxt.reward
-        zero = jnp.zeros((), jnp.float32)
-        steps, _, _, ret = jax.lax.while_loop(lambda c: (c[0] < self.length) & (c[2] > 0), body,
-                                              (0, self.env.reset(key), zero + 1.0, zero))
-        return ret, steps
-
     def feature_count(self, cfg):
         """The RBF features per weight vector (the Result's env_info)."""
         return self.rbf(cfg).num_features
@@ -328,7 +316,8 @@ class FastAC(Runner):
                                                                sigma, k_probe, origin)
         theta, eta, sigma_end, ret, final, steps = self.episode(cfg, rbf, sigma, theta, eta,
                                                                 state, k_steps)
-        eval_ret, eval_steps = self.evaluate(cfg, rbf, theta, k_eval)
+        eval_ret, eval_steps = evaluate(   # Algorithm 1/2: "Evaluate policy" (mean action)
+            self, lambda th, obs: jnp.reshape(rbf.dot(th, rbf.factors(obs)), (1,)), theta, k_eval)
         finite = within_bound(ret, theta, eta)
         # Named per-epoch outputs: each becomes a Result field of that name ("finite" becomes
         # diverged_epoch).

@@ -485,7 +485,7 @@ class GeneralAC(shared.ParamsRunner):
         end = self.episode(cfg, nets, txs, start, state, sigma, k_steps)
         params, ret, g_sum = end.params, end.ret, end.g_sum
         theta, eta = params.theta, params.eta
-        eval_ret, eval_steps = shared.evaluate(self, nets[0], theta, k_eval)
+        eval_ret, eval_steps = shared.evaluate(self, nets[0].apply, theta, k_eval)
         out = dict(returns=ret, eval_returns=eval_ret, finite=within_bound(ret, theta, eta),
                    sigma=shared.shape_action(self, sigma),
                    episode_length=jnp.asarray(end.t, jnp.int32), eval_length=eval_steps)

@@ -200,11 +200,12 @@ def true_gradient(run, cfg, theta, sigma):
     return dict(w=dK.T, b=db)
 
 
-def evaluate(run, actor, theta, key):
-    """One episode with the mean action mu(s) ("Evaluate policy"): its return and steps."""
+def evaluate(run, mean, theta, key):
+    """One episode with the mean action mu(s) = mean(theta, s) ("Evaluate policy"): its return
+    and steps (every algorithm's; `mean` is the actor's apply, or the fast path's RBF dot)."""
     def body(c):
         t, state, alive, ret = c
-        nxt = run.env.step(state, actor.apply(theta, state.obs))
+        nxt = run.env.step(state, mean(theta, state.obs))
         return t + 1, nxt, alive * (1.0 - nxt.done), ret + alive * nxt.reward
     zero = jnp.zeros((), jnp.float32)
     steps, _, _, ret = jax.lax.while_loop(lambda c: (c[0] < run.length) & (c[2] > 0), body,
