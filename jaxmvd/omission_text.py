@@ -24,12 +24,12 @@ HORIZON_TEXT = (
     "per env step among the rollouts that go beyond the critic's one step "
     "([docs/truth/TRUTH.md](../truth/TRUTH.md), MVD's cosine with the exact gradient of the "
     "draws a budget of env steps buys): H = 5 beats rollout to the episode's end in 7 of its 8 "
-    "env x policy x budget cells (e.g. lqr-4x2 initial policy, 30,000 steps: 0.962 against "
-    "0.938; half-way, 3,000 steps: 0.667 against 0.499), the exception lqr-4x2 half-way at "
-    "30,000 steps (0.744 against 0.887). H = 1 is the critic's own r + gamma V(s') (a2c's "
+    "env x policy x budget cells (e.g. lqr-4x2 initial policy, 30,000 steps: 0.964 against "
+    "0.938; half-way, 3,000 steps: 0.683 against 0.499), the exception lqr-4x2 half-way at "
+    "30,000 steps (0.819 against 0.887). H = 1 is the critic's own r + gamma V(s') (a2c's "
     "q_source \"critic\"), so it is not a second value source here. Caveat: that study draws "
     "gradients of the one-sample actor-critic (`algorithm=\"ac\"`) at two fixed policies of the "
-    "LQRs, not a2c's training on these tasks; H = 5 is biased there on lqr-4x2 (13 to 18 noise "
+    "LQRs, not a2c's training on these tasks; H = 5 is biased there on lqr-4x2 (4.0 and 9.1 noise "
     "floors), to the end is not but costs 3 times the env steps per draw.")
 
 

@@ -143,3 +143,24 @@ def test_bad_flags_are_one_line_usage_errors(argv, flag, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and flag in err[0], err
     assert not (tmp_path / "x").exists()
+
+
+def test_the_horizon_text_quotes_the_truth_study():
+    # HORIZON_TEXT explains ROLLOUT_HORIZON with docs/truth's figures: they must be that
+    # folder's (regenerating docs/truth without updating the text fails here)
+    from pathlib import Path
+    from jaxmvd.omission_text import HORIZON_TEXT
+    cells = json.loads((Path(__file__).parents[1] / "docs/truth/summary.json").read_text())["cells"]
+    h = f"rollout H={omission.ROLLOUT_HORIZON}"
+    wins, total = 0, 0
+    for env in ("lqr-1d", "lqr-4x2"):
+        for policy in ("initial", "half-way"):
+            short, end = (cells[f"{env}/{policy}/mvd/{q}"] for q in (h, "rollout to the end"))
+            for budget, cos in short["budget_cosine"].items():
+                wins, total = wins + (cos > end["budget_cosine"][budget]), total + 1
+                if env == "lqr-4x2" and (policy, budget) != ("initial", "3000"):
+                    quoted = f"{cos:.3f} against {end['budget_cosine'][budget]:.3f}"
+                    assert quoted in HORIZON_TEXT, quoted
+            if env == "lqr-4x2":
+                assert short["biased"] and f"{short['bias_floors']:.1f}" in HORIZON_TEXT
+    assert f"in {wins} of its {total}" in HORIZON_TEXT
