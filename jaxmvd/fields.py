@@ -207,8 +207,9 @@ class ConfigFields:
         "included, before it bootstraps with the critic (none = to the episode's end, no "
         "bootstrap); only with q_source 'rollout' and an estimator with branches")})
     critic_time: bool = field(default=False, metadata={"static": True, "help": (
-        "append the time left (T - t)/T to the critic's input, so that it can represent a "
-        "value with a finite horizon (general path)")})
+        "give the critic the time left tau = (T - t)/T, so that it can represent a value with "
+        "a finite horizon (general path): appended to a linear or MLP critic's input; the "
+        "quadratic critic's features times tau^k, k = 0..3")})
     truth_samples: Optional[int] = field(default=None, metadata={"static": True, "help": (
         "draws per epoch of the gradient truth probe on envs with an exact gradient (none = "
         "100 there; independent of grad_variance_samples)")})
@@ -270,8 +271,8 @@ class ConfigFields:
     def lqr(cls, env: str = "lqr-4x2", estimator: str = "mvd", q_source: str = "rollout",
             **overrides) -> "ConfigFields":
         """The LQR's settings (issue 25's targets): the linear policy (the class of the exact
-        gradient and of the optimal gain), a quadratic critic with the time left as an input
-        (critic_time; under "rollout" SF's baseline and a finite branch's bootstrap, under
+        gradient and of the optimal gain), a quadratic critic with the time left (critic_time:
+        its features times tau^k; under "rollout" SF's baseline and a finite branch's bootstrap, under
         "oracle" trained but unused), Adam for both (actor 1e-2, critic 1e-2; the actor's from
         a pilot on lqr-4x2 over 3e-3 .. 3e-2 with SF rollout, MVD rollout and MVD oracle), no
         bootstrap at the time limit (the LQR's horizon is the task's: V_T = 0), sigma annealed
