@@ -123,3 +123,17 @@ def test_the_flags_offer_the_registries_names():
     assert fields.registered("preset") == tuple(config.PRESETS)
     with pytest.raises(ImportError, match="differ"):
         fields.check_built_in("optimizer", ("sgd", "adam"))
+
+
+def test_the_usage_error_benchmark_times_every_command():
+    # benchmarks/usage_error.py (issue 26's 1 s target) must time every `python -m jaxmvd.X`
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import usage_error
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    mains = {f"jaxmvd.{p.stem}" for p in (ROOT / "jaxmvd").glob("*.py")
+             if 'if __name__ == "__main__"' in p.read_text()}
+    assert set(usage_error.COMMANDS) == mains
+    assert usage_error.imports_jax(["-c", "import jax"])
+    assert not usage_error.imports_jax(["-c", "import json"])
