@@ -162,11 +162,17 @@ def band(ax, epochs, lo, hi, color, alpha=0.15, edge_alpha=0.75, limits=None):
                     edgecolor=to_rgba(color, edge_alpha), linewidth=0.6)
 
 
-def mark_off_axis(ax, x, edge, above: bool, color, text, size=7) -> None:
+def mark_off_axis(ax, x, edge, above: bool, color, text, size=7, vertical=False) -> None:
     """A triangle at the y range's edge `edge` (data coordinates), pointing out of the axes,
-    with `text` beside it: what lies beyond the axis there."""
+    with `text` beside it: what lies beyond the axis there. `vertical`: the text runs down
+    (up) from the edge, so that marks at neighbouring x (a bar chart's bars) do not overlap."""
     ax.plot([x], [edge], marker="^" if above else "v", markersize=size, color=color,
             linestyle="none", clip_on=False, zorder=4)
+    if vertical:
+        ax.annotate(text, (x, edge), xytext=(2, -6 if above else 6), textcoords="offset points",
+                    ha="left", va="top" if above else "bottom", rotation=90,
+                    fontsize="x-small", color=color, annotation_clip=False)
+        return
     ax.annotate(text, (x, edge), xytext=(4, -9 if above else 3), textcoords="offset points",
                 ha="left", fontsize="x-small", color=color, annotation_clip=False)
 
@@ -194,7 +200,7 @@ def draw_clipped_errorbar(ax, x, y, half, lo=None, hi=None, *, color, marker="o"
             continue
         if not ins:
             mark_off_axis(ax, xi, hi if yi > hi else lo, yi > hi, color, f"{yi:.3g}",
-                           size=9)
+                          size=9, vertical=True)
         if not (np.isfinite(hi_) and hi_ > 0):
             continue
         a, b = yi - hi_, yi + hi_
@@ -205,7 +211,8 @@ def draw_clipped_errorbar(ax, x, y, half, lo=None, hi=None, *, color, marker="o"
             if not beyond:
                 caps.append((xi, end))
             elif ins or above != (yi > hi):   # (not at the edge where the point's mark is)
-                mark_off_axis(ax, xi, hi if above else lo, above, color, f"±{hi_:.3g}")
+                mark_off_axis(ax, xi, hi if above else lo, above, color, f"±{hi_:.3g}",
+                              vertical=True)
     if segments:
         ax.add_collection(LineCollection(segments, colors=[color], linewidths=linewidth,
                                          zorder=3), autolim=False)
