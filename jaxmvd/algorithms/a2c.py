@@ -287,7 +287,7 @@ class A2C(shared.ParamsRunner):
         (_, ret, boot, obs, _, _), _ = jax.lax.scan(one, init, jnp.arange(1, h_max))
         return ret, boot, obs
 
-    def step_draws(self, cfg, key):
+    def step_draws(self, key):
         """The keys of one env's step: of the policy noise eps, of the estimator's noise
         (MVD's W, W'; a learned sigma's M, N) and of the branches."""
         k_act, k_mvd, k_std, k_branch = jax.random.split(key, 4)
@@ -296,7 +296,7 @@ class A2C(shared.ParamsRunner):
     def env_step(self, cfg, nets, theta, eta, sigma, state, t_env, key):
         """One env's step from its key (`step_draws`, then `drawn_step`)."""
         return self.drawn_step(cfg, nets, theta, eta, sigma, state, t_env,
-                               self.step_draws(cfg, key))
+                               self.step_draws(key))
 
     def drawn_step(self, cfg, nets, theta, eta, sigma, state, t_env, draws):
         """One env's step: a_t ~ pi(s_t) and the estimator's branch actions, all from s_t (with
@@ -343,8 +343,7 @@ class A2C(shared.ParamsRunner):
         change in the last bits) and the env's own."""
         def one(t):
             k = jax.random.fold_in(key, t)
-            draws = jax.vmap(lambda kk: self.step_draws(cfg, kk))(
-                jax.random.split(k, cfg.num_envs))
+            draws = jax.vmap(self.step_draws)(jax.random.split(k, cfg.num_envs))
             fresh = jax.vmap(self.env.reset)(jax.random.split(jax.random.fold_in(k, 1),
                                                               cfg.num_envs))
             return draws, fresh
