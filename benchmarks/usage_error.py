@@ -70,8 +70,7 @@ def main(argv=None) -> int:
         runs = [time_once(["-m", module, *bad]) for _ in range(args.repeats)]
         seconds = [s for s, _, _ in runs]
         rc, err = runs[-1][1], runs[-1][2].strip().splitlines()
-        ok = rc == 2 and len(err) >= 1
-        if not ok:
+        if not (rc == 2 and len(err) == 1):   # the usage error: exit 2 and one line
             failed.append(module)
         print(f"{'python -m ' + module:<24} median {statistics.median(seconds):6.3f} s  "
               f"slowest {max(seconds):6.3f} s  exit {rc}  jax imported: "
@@ -79,7 +78,7 @@ def main(argv=None) -> int:
               f"stderr's last line: {err[-1] if err else '(none)'}")
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     if failed:
-        print(f"not a usage error (exit 2 with a message): {', '.join(failed)}")
+        print(f"not a usage error (exit 2 with one line): {', '.join(failed)}")
         return 1
     return 0
 

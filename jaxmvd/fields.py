@@ -272,11 +272,11 @@ class ConfigFields:
             **overrides) -> "ConfigFields":
         """The LQR's settings (issue 25's targets): the linear policy (the class of the exact
         gradient and of the optimal gain), a quadratic critic with the time left (critic_time:
-        its features times tau^k; under "rollout" SF's baseline and a finite branch's bootstrap, under
-        "oracle" trained but unused), Adam for both (actor 1e-2, critic 1e-2; the actor's from
-        a pilot on lqr-4x2 over 3e-3 .. 3e-2 with SF rollout, MVD rollout and MVD oracle), no
-        bootstrap at the time limit (the LQR's horizon is the task's: V_T = 0), sigma annealed
-        0.5 -> 0.1, 100 truth draws per epoch, 5 seeds x 1 repeat x 200 epochs."""
+        its features times tau^k; under "rollout" SF's baseline and a finite branch's bootstrap,
+        under "oracle" trained but unused), Adam for both (actor 1e-2, critic 1e-2; the actor's
+        from a pilot on lqr-4x2 over 3e-3 .. 3e-2 with SF rollout, MVD rollout and MVD oracle),
+        no bootstrap at the time limit (the LQR's horizon is the task's: V_T = 0), sigma
+        annealed 0.5 -> 0.1, 100 truth draws per epoch, 5 seeds x 1 repeat x 200 epochs."""
         base = dict(env=env, estimator=estimator, q_source=q_source, algorithm="ac",
                     policy="linear", critic="quadratic", critic_time=True,
                     actor_optimizer="adam", critic_optimizer="adam", actor_lr=1e-2,

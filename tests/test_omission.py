@@ -1,6 +1,7 @@
 """`python -m jaxmvd.omission`: the cells, the budget match, the tests and the generated answers."""
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -148,7 +149,6 @@ def test_bad_flags_are_one_line_usage_errors(argv, flag, tmp_path, capsys):
 def test_the_horizon_text_quotes_the_truth_study():
     # HORIZON_TEXT explains ROLLOUT_HORIZON with docs/truth's figures: they must be that
     # folder's (regenerating docs/truth without updating the text fails here)
-    from pathlib import Path
     from jaxmvd.omission_text import HORIZON_TEXT
     cells = json.loads((Path(__file__).parents[1] / "docs/truth/summary.json").read_text())["cells"]
     h = f"rollout H={omission.ROLLOUT_HORIZON}"
