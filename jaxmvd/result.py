@@ -76,8 +76,9 @@ class Result:
     policy at sigma = 0, true_return_sigma at the epoch's sigma; critic_value_error (q_source
     "critic" on an env with `exact_value`, else None) the relative RMS error
     sqrt(sum (V - V^pi)^2 / sum (V^pi)^2) of the critic's V(s_t) against the exact V^pi_t(s_t)
-    over the probe's states. With algorithm "a2c" only grad_cosine is given: the cosine of the
-    epoch's first update direction (`jaxmvd.algorithms.a2c`).
+    over the probe's states. With algorithm "a2c" only grad_cosine, the cosine of the epoch's
+    first update direction, and true_return / true_return_sigma are given
+    (`jaxmvd.algorithms.a2c`).
     env_steps: algorithm "a2c": the env steps of training up to the end of each epoch, branch
     steps included (seed, repeat, epoch; float64, exact); None for "ac".
     episode_length, eval_length: algorithm "ac": the steps of each epoch's training episode and

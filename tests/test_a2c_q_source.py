@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import envs
-from jaxmvd import Config, algorithms, train
+from jaxmvd import Config, algorithms, train, trainer
 from jaxmvd.algorithms import a2c, shared
 from envs.lqr import LQR
 
@@ -130,6 +130,7 @@ def updates(cfg):
     (dict(q_source="rollout", estimator="pathwise"), "q_source='rollout' with "
      "estimator='pathwise' is not built"),
     (dict(critic_time=True), "critic_time=True is not built for algorithm='a2c'"),
+    (dict(truth_samples=10), "truth_samples=10 is algorithm 'ac''s truth probe"),
     # the one budget rule of jaxmvd.spec, as under "ac": 2 x 1 x 2000^2 steps > 2^22
     (dict(env="pendulum", q_source="rollout", episode_length=2000), "set a branch_horizon, "
      "e.g. 1048"),
@@ -139,3 +140,47 @@ def test_values_that_do_not_apply_are_one_line_errors(changes, message):
     with pytest.raises(ValueError) as info:
         train(cfg, jax.random.key(0))
     assert message in str(info.value) and "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("env_name, horizon", [("lqr-1d", 20), ("lqr-4x2", 30)])
+def test_the_lqr_preset_under_a2c_updates_from_whole_episodes(env_name, horizon):
+    # Config.lqr(algorithm="a2c"): 16 whole episodes per update (rollout_length = T), the
+    # returns as the critic's targets, no normalisation, no critic_time (refused by a2c);
+    # every estimator and source it allows passes the checks, and an override still wins
+    for source in ("critic", "rollout", "oracle"):
+        for estimator in ("sf", "sf-nobaseline", "mvd", "mvd-uncoupled", "pathwise"):
+            if source == "rollout" and estimator == "pathwise":
+                continue
+            cfg = Config.lqr(env_name, estimator, q_source=source, algorithm="a2c")
+            trainer.check(cfg)
+            assert (cfg.algorithm, cfg.num_envs, cfg.rollout_length, cfg.gae_lambda,
+                    cfg.normalize_advantage, cfg.critic_time) == ("a2c", 16, horizon, 1.0,
+                                                                  False, False)
+            assert (cfg.policy, cfg.critic, cfg.actor_lr, cfg.epochs) == ("linear",
+                                                                          "quadratic", 1e-2, 200)
+            assert a2c.updates_per_epoch(cfg, horizon) == 1
+    assert Config.lqr(env_name, "sf", algorithm="a2c", num_envs=4).num_envs == 4
+    assert Config.lqr(env_name, "sf").algorithm == "ac"
+
+
+def test_a2c_reports_the_exact_return_of_each_epochs_starting_policy():
+    # true_return: J at sigma = 0 of the epoch's starting (K, b) (K = 0, b = 0 at epoch 0),
+    # true_return_sigma at the epoch's sigma; with actor_lr = 0 the policy never moves, so J
+    # stays and only sigma's annealing moves true_return_sigma
+    env = envs.make("lqr-4x2")
+    zero = np.zeros((2, 4)), np.zeros(2)
+    cfg = Config.lqr("lqr-4x2", "sf", q_source="rollout", algorithm="a2c", num_envs=2,
+                     num_seeds=2, epochs=3)
+    r = train(cfg, jax.random.key(0))
+    assert r.true_return.shape == r.true_return_sigma.shape == (2, 1, 3)
+    np.testing.assert_allclose(r.true_return[..., 0], env.exact_return(*zero, np.zeros(2),
+                                                                       0.99), rtol=1e-5)
+    np.testing.assert_allclose(r.true_return_sigma[..., 0], env.exact_return(
+        *zero, np.full(2, 0.5), 0.99), rtol=1e-5)
+    assert np.all(r.true_return[..., 1:] != r.true_return[..., :1])     # the policy moved
+    still = train(cfg.replace(actor_lr=0.0), jax.random.key(0))
+    np.testing.assert_allclose(still.true_return, still.true_return[..., :1].repeat(3, -1),
+                               rtol=1e-6)
+    np.testing.assert_allclose(still.true_return_sigma[..., -1], env.exact_return(
+        *zero, np.full(2, float(still.sigma[0, 0, -1].mean())), 0.99), rtol=1e-5)
+    assert "true_return_median" in r.summary()

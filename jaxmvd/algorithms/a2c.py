@@ -54,7 +54,9 @@ general path's (`shared.probe`: one-step Q-hat with the critic whatever the q_so
 updated) at each env's state at the epoch's start, averaged over the E states.
 On an env with an exact gradient (the LQRs, linear policy, episode length = horizon)
 `grad_cosine` is the cosine of the epoch's first update direction (the actor's batch-mean ascent
-direction before the optimiser, at the epoch's starting theta and sigma) with the true gradient.
+direction before the optimiser, at the epoch's starting theta and sigma) with the true gradient,
+and `true_return` (`true_return_sigma`) the exact J of the epoch's starting policy at sigma = 0
+(at its sigma), as under "ac".
 """
 from __future__ import annotations
 
@@ -197,6 +199,10 @@ class A2C(shared.ParamsRunner):
             raise ValueError(f"q_source='rollout' with estimator={cfg.estimator!r} is not built "
                              "for algorithm='a2c' (its dQ/da is one step through the env); use "
                              "q_source 'critic' or 'oracle'")
+        if cfg.truth_samples is not None:
+            raise ValueError(f"truth_samples={cfg.truth_samples!r} is algorithm 'ac''s truth "
+                             "probe; algorithm='a2c' gives grad_cosine and true_return without "
+                             "one: leave it None")
         if cfg.critic_time:
             raise ValueError("critic_time=True is not built for algorithm='a2c' yet (the "
                              "critic's input, initialisation and probe are algorithms/shared.py's, "
@@ -492,6 +498,11 @@ class A2C(shared.ParamsRunner):
         if self.truth:  # against the truth at the epoch's starting theta and sigma
             out["grad_cosine"] = diagnostics.cosine_similarity(
                 first, shared.true_gradient(self, cfg, start.theta, sigma))
+            if callable(getattr(self.base, "exact_return", None)):
+                K, b = shared.linear_gain(start.theta)
+                out.update(true_return=self.base.exact_return(K, b, jnp.zeros_like(sigma),
+                                                              cfg.gamma),
+                           true_return_sigma=self.base.exact_return(K, b, sigma, cfg.gamma))
         if learn:
             out.update(finite=out["finite"] & within_bound(log_sigma))
             if probing:
