@@ -276,13 +276,24 @@ class ConfigFields:
         under "oracle" trained but unused), Adam for both (actor 1e-2, critic 1e-2; the actor's
         from a pilot on lqr-4x2 over 3e-3 .. 3e-2 with SF rollout, MVD rollout and MVD oracle),
         no bootstrap at the time limit (the LQR's horizon is the task's: V_T = 0), sigma
-        annealed 0.5 -> 0.1, 100 truth draws per epoch, 5 seeds x 1 repeat x 200 epochs."""
+        annealed 0.5 -> 0.1, 100 truth draws per epoch, 5 seeds x 1 repeat x 200 epochs.
+
+        With algorithm="a2c" among the overrides, an epoch is one update from num_envs = 16
+        whole episodes side by side (rollout_length = the env's horizon T, so SF's "rollout"
+        return is the reward-to-go to the episode's end), the critic's targets the returns
+        (gae_lambda 1), advantages not normalised, and the quadratic critic without the time
+        left (critic_time is not built for "a2c"); the rest as above. 16 is `Config.a2c`'s
+        num_envs. Any of these can be overridden too."""
         base = dict(env=env, estimator=estimator, q_source=q_source, algorithm="ac",
                     policy="linear", critic="quadratic", critic_time=True,
                     actor_optimizer="adam", critic_optimizer="adam", actor_lr=1e-2,
                     critic_lr=1e-2, bootstrap_on_truncation=False, critic_first=False,
                     mvd_constant=True, sigma_schedule="std", sigma_init=0.5, sigma_final=0.1,
                     num_seeds=5, num_repeats=1, epochs=200)
+        if overrides.get("algorithm") == "a2c":
+            import envs   # the horizon T (imports JAX: Config.lqr runs after the flags' checks)
+            base.update(num_envs=16, rollout_length=int(envs.make(env).max_episode_steps),
+                        gae_lambda=1.0, normalize_advantage=False, critic_time=False)
         base.update(overrides)
         return cls(**base)
 

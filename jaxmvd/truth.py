@@ -155,8 +155,10 @@ def run_all(cells: dict, curve_cfgs: dict, env_of: dict, p: dict, seed: int):
         cfg = curve_cfgs[key]
         result = train(cfg, seed)
         env = env_of[cfg.env]
+        per_epoch = (int(result.env_steps[0, 0, 0]) if result.env_steps is not None
+                     else gradient_study.env_steps_per_draw(cfg, env))   # ac: one episode
         curves[key] = tr.curve_row(result, gradient_study.final_returns(result, env),
-                                   float(env.optimal_return(cfg.gamma)))
+                                   float(env.optimal_return(cfg.gamma)), per_epoch)
         note(f"curve {key}", f"gap closed {curves[key]['gap_closed_mean']:.0%}", t)
 
     with concurrent.futures.ThreadPoolExecutor(WORKERS) as pool:

@@ -44,6 +44,11 @@ CURVE_MODES = {
     "MVD oracle": ("mvd", Q_MODES["oracle"]),
     "MVD critic: quadratic + time": ("mvd", Q_MODES["critic: quadratic + time"]),
     "MVD critic: quadratic": ("mvd", Q_MODES["critic: quadratic"]),
+    # Config.lqr(algorithm="a2c"): one update per epoch from 16 whole episodes
+    "SF rollout, 16 episodes per update": ("sf", dict(Q_MODES["rollout to the end"],
+                                                      algorithm="a2c")),
+    "MVD rollout, 16 episodes per update": ("mvd", dict(Q_MODES["rollout to the end"],
+                                                        algorithm="a2c")),
 }
 CURVE_ENVS = ("lqr-4x2",)
 GAP_TARGET = 0.9
@@ -62,8 +67,9 @@ def cell_config(env: str, estimator: str, mode: str):
 def curve_config(env: str, mode: str, seeds: int, epochs: int):
     from jaxmvd.config import Config   # JAX: not before the command's flags are checked
     estimator, overrides = CURVE_MODES[mode]
-    return Config.lqr(env, estimator, num_seeds=seeds, epochs=epochs,
-                      truth_samples=CURVE_TRUTH_SAMPLES, **overrides)
+    truth = {} if overrides.get("algorithm") == "a2c" else dict(
+        truth_samples=CURVE_TRUTH_SAMPLES)   # a2c has no truth probe to make small
+    return Config.lqr(env, estimator, num_seeds=seeds, epochs=epochs, **truth, **overrides)
 
 
 def policy_at(env, name: str, gamma: float):
@@ -94,9 +100,10 @@ def cell_row(draws, env) -> dict:
     return row
 
 
-def curve_row(result, final, optimum: float) -> dict:
+def curve_row(result, final, optimum: float, env_steps_per_epoch: int) -> dict:
     """One curve mode: true_return per epoch (mean and 95% CI over seeds), J at the start and
-    of the final policy per seed, and the share of the gap to `optimum` each closes."""
+    of the final policy per seed, the share of the gap to `optimum` each closes, and the
+    training's env steps per epoch (branches included)."""
     tr = np.asarray(result.true_return, np.float64)[:, 0]        # (seeds, epochs)
     j0, final = tr[:, 0], np.asarray(final, np.float64)[:, 0]
     gap = (final - j0) / (optimum - j0)
@@ -106,7 +113,8 @@ def curve_row(result, final, optimum: float) -> dict:
                 gap_closed_mean=float(np.mean(gap)), gap_closed_min=float(np.min(gap)),
                 start_mean=float(np.mean(j0)), final_mean=float(np.mean(final)),
                 diverged=int(np.sum(np.asarray(result.diverged_epoch) >= 0)),
-                actor_lr=float(result.config.actor_lr))
+                actor_lr=float(result.config.actor_lr), algorithm=result.config.algorithm,
+                env_steps_per_epoch=int(env_steps_per_epoch))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -356,13 +364,17 @@ def truth_md(rows, skipped, curves, ans, settings: dict) -> str:
                 f"`Config.lqr` per mode, {settings['curve_seeds']} seeds x "
                 f"{settings['curve_epochs']} epochs, the same root key; *J*: the exact return at "
                 "sigma = 0 (`true_return` per epoch; the final policy's from its weights, "
-                "`gradient_study.final_returns`); the optimum: "
+                "`gradient_study.final_returns`); env steps per epoch: the training's, "
+                "branches included (algorithm \"a2c\" counts a branch's masked steps after its "
+                "episode's end), not the probes' or the evaluation's; the optimum: "
                 + "; ".join(f"{e} {o:.3f}" for e, o in optimum_items(settings)) + ".", "",
-                "| env | mode | actor_lr | J at the start | final J | gap closed (mean) | "
-                "gap closed (least seed) | diverged runs |", "|---|---|---|---|---|---|---|---|"]
+                "| env | mode | algorithm | env steps per epoch | actor_lr | J at the start | "
+                "final J | gap closed (mean) | gap closed (least seed) | diverged runs |",
+                "|---|---|---|---|---|---|---|---|---|---|"]
         for key, c in curves.items():
             e, mode = key.split("/", 1)
-            out.append(f"| {e} | {mode} | {c['actor_lr']:g} | {c['start_mean']:.2f} | "
+            out.append(f"| {e} | {mode} | {c['algorithm']} | {c['env_steps_per_epoch']:,} | "
+                       f"{c['actor_lr']:g} | {c['start_mean']:.2f} | "
                        f"{c['final_mean']:.2f} | {c['gap_closed_mean']:.1%} | "
                        f"{c['gap_closed_min']:.1%} | {c['diverged']} |")
     return "\n".join(out) + "\n"
