@@ -497,7 +497,7 @@ def plot_curves(curves: dict, optimum: dict, best_constant: dict, path) -> None:
             lo = max(min(lows), 3 * min(c["start_mean"] for k, c in curves.items()
                                         if k.startswith(env + "/")))
             ax.set_ylim(1.1 * lo, 0.0)
-        ax.set_xlabel("epoch (training episode)")
+        ax.set_xlabel("epoch (ac: one training episode; a2c: one update from whole episodes)")
         ax.set_ylabel("exact J at sigma = 0 of the epoch's starting policy")
         ax.set_title(f"{env}: true_return, mean over seeds, 95% band", fontsize="medium")
         ax.grid(alpha=0.3)
