@@ -45,8 +45,10 @@ class BufferedWeights:
     def add(self, slot, coefs, g) -> "BufferedWeights":
         """Record bases[i] <- bases[i] + coefs[i] phi(s) in buffer slot `slot` (which must be
         empty), for every i."""
-        return dataclasses.replace(self, g=self.g.at[slot].set(g),
-                                   coef=self.coef.at[slot].set(jnp.stack(coefs)))
+        hit = jnp.arange(self.g.shape[0]) == slot
+        return dataclasses.replace(
+            self, g=jnp.where(hit[:, None, None], g[None], self.g),
+            coef=jnp.where(hit[:, None], jnp.stack(coefs)[None], self.coef))
 
     def flush(self, rbf: RBF) -> tuple:
         """The weight tensors with every buffered update applied."""
