@@ -9,7 +9,8 @@
 `import jaxmvd` alone imports neither JAX nor brax: each public name below is imported from its
 module when first used (PEP 562). Importing jaxmvd asks JAX for one CPU device per core
 (`jaxmvd.backend.use_all_cores`: through the environment when JAX is not imported yet), unless
-JAX has already started or a device count was chosen.
+JAX has already started or a device count was chosen, and XLA's CPU backend to compile small
+loops (an episode's steps) into one kernel each (`jaxmvd.backend.use_small_loop_kernels`).
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from importlib.util import find_spec as _find_spec
 from jaxmvd import backend as _backend
 
 _backend.use_all_cores()  # before anything starts JAX's backend
+_backend.use_small_loop_kernels()
 
 __version__ = "0.1.0"
 

@@ -8,6 +8,18 @@
   has not started and the user has chosen no count (XLA_FLAGS'
   --xla_force_host_platform_device_count, jax_num_cpu_devices / JAX_NUM_CPU_DEVICES, or
   JAX_PLATFORMS without "cpu").
+- `use_small_loop_kernels()` (run by `import jaxmvd`): XLA's CPU backend runs a compiled program
+  as a sequence of thunks, one per fusion, dot or copy, each with a fixed dispatch cost; a loop
+  whose body is small (a step of an episode) pays that cost many times a step. XLA compiles a
+  while loop that accesses fewer bytes than its `xla_cpu_small_while_loop_byte_threshold`
+  (and holds no scatter, sort or library-called dot) into one native kernel instead; its default
+  threshold takes almost no loop. jaxmvd raises it to `small_loop_bytes()` (2^30, or
+  $JAXMVD_SMALL_LOOP_BYTES; 0 keeps XLA's default) through XLA_FLAGS'
+  --xla_backend_extra_options, which XLA reads when JAX's backend starts, so only while the
+  backend has not started and XLA_FLAGS sets no --xla_backend_extra_options of its own. The
+  kernels compute the same operations, but the order of some float operations differs, so
+  results differ in their last bits from XLA's default (benchmarks/results/HISTORY.md).
+  `start_backend()` takes the flag back out of the environment once the backend has read it.
 - `start_jax()`: import JAX (jaxmvd's modules that use it are imported after it).
 - `one_core_warning()`: the line `train` warns with, once, when JAX started with one CPU device
   on a multi-core machine anyway (JAX was used before jaxmvd was imported).
@@ -24,6 +36,13 @@ from pathlib import Path
 from typing import Optional
 
 NO_CACHE_VARIABLE = "JAXMVD_NO_COMPILE_CACHE"
+SMALL_LOOP_VARIABLE = "JAXMVD_SMALL_LOOP_BYTES"
+SMALL_LOOP_OPTION = "xla_cpu_small_while_loop_byte_threshold"
+EXTRA_OPTIONS_FLAG = "--xla_backend_extra_options"
+DEFAULT_SMALL_LOOP_BYTES = 1 << 30
+# XLA_FLAGS as it was before use_small_loop_kernels added its flag (None: it added none).
+_flags_before: Optional[str] = None
+_flags_set: Optional[str] = None
 DEVICE_COUNT_FLAG = "xla_force_host_platform_device_count"
 DEVICE_COUNT_VARIABLE = "JAX_NUM_CPU_DEVICES"
 # The value use_all_cores put into the environment for JAX to read (None: it put none there).
@@ -69,6 +88,76 @@ def use_all_cores() -> bool:
     return True
 
 
+def small_loop_bytes() -> int:
+    """The small-loop threshold in bytes: $JAXMVD_SMALL_LOOP_BYTES (an integer >= 0; 0: XLA's
+    default), else DEFAULT_SMALL_LOOP_BYTES. A value that is not such an integer is a one-line
+    ValueError (`use_small_loop_kernels` prints it as one line and keeps XLA's default)."""
+    text = os.environ.get(SMALL_LOOP_VARIABLE, "").strip()
+    if not text:
+        return DEFAULT_SMALL_LOOP_BYTES
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise ValueError(f"{SMALL_LOOP_VARIABLE}={text!r} must be an integer >= 0 (bytes; 0 "
+                         "keeps XLA's default)")
+    return value
+
+
+def backend_started() -> bool:
+    """Whether JAX's backend has started (XLA has then read XLA_FLAGS)."""
+    jax = sys.modules.get("jax")
+    if jax is None:
+        return False
+    try:
+        from jax._src import xla_bridge
+        return bool(xla_bridge.backends_are_initialized())
+    except (ImportError, AttributeError):   # another JAX: assume it has
+        return True
+
+
+def use_small_loop_kernels() -> bool:
+    """Ask XLA to compile small loops into one kernel each (the module's docstring), if JAX's
+    backend has not started, XLA_FLAGS has no --xla_backend_extra_options and the threshold is
+    not 0; True when it did (or had)."""
+    global _flags_before, _flags_set
+    if _flags_set is not None:
+        return True
+    try:
+        n = small_loop_bytes()
+    except ValueError as err:   # at import: one line, and XLA's default
+        print(f"jaxmvd: {err}; XLA's default threshold is kept", file=sys.stderr)
+        return False
+    flags = os.environ.get("XLA_FLAGS", "")
+    if n == 0 or EXTRA_OPTIONS_FLAG in flags or backend_started():
+        return False
+    _flags_before = os.environ.get("XLA_FLAGS")
+    _flags_set = os.environ["XLA_FLAGS"] = (
+        f"{flags} {EXTRA_OPTIONS_FLAG}={SMALL_LOOP_OPTION}={n}".strip())
+    return True
+
+
+def small_loop_kernels_on() -> bool:
+    """Whether `use_small_loop_kernels` set jaxmvd's small-loop threshold in this process."""
+    return _flags_set is not None
+
+
+def start_backend():
+    """Start JAX's backend (`jax.devices()`), which reads XLA_FLAGS; then XLA_FLAGS is put back
+    as it was before `use_small_loop_kernels`, so that a child process chooses its own. Returns
+    the devices."""
+    global _flags_before
+    jax = start_jax()
+    devices = jax.devices()
+    if _flags_set is not None and os.environ.get("XLA_FLAGS") == _flags_set:
+        if _flags_before is None:
+            del os.environ["XLA_FLAGS"]
+        else:
+            os.environ["XLA_FLAGS"] = _flags_before
+    return devices
+
+
 def start_jax():
     """Import JAX, which reads the device count `use_all_cores` put into the environment; the
     variable is then taken back out, so that a child process chooses its own. Returns jax."""
@@ -85,9 +174,8 @@ def start_jax():
 def one_core_warning() -> Optional[str]:
     """A one-line warning if the trainer is about to use one CPU device of several cores
     without the user having asked for that; else None."""
-    jax = start_jax()
+    devices = start_backend()
     n = cores()
-    devices = jax.devices()
     if n <= 1 or len(devices) != 1 or devices[0].platform != "cpu" or user_chose_devices():
         return None
     return (f"jaxmvd: JAX started with 1 CPU device before jaxmvd was imported, so train uses 1 "
@@ -124,5 +212,6 @@ def enable_compilation_cache(path=None) -> Path:
     return path
 
 
-__all__ = ["use_all_cores", "start_jax", "one_core_warning", "enable_compilation_cache", "default_cache_dir",
+__all__ = ["use_all_cores", "use_small_loop_kernels", "small_loop_bytes", "small_loop_kernels_on",
+           "backend_started", "start_backend", "start_jax", "one_core_warning", "enable_compilation_cache", "default_cache_dir",
            "cores"]

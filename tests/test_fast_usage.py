@@ -105,6 +105,45 @@ def test_import_jaxmvd_asks_jax_for_every_core_through_the_environment():
     assert proc.stdout.split() == [str(cores), "None"], proc.stderr
 
 
+SMALL_LOOP_PROBE = (
+    "import os, sys, jaxmvd; from jaxmvd import backend; before = os.environ.get('XLA_FLAGS'); "
+    "import jax, jax.numpy as jnp; backend.start_backend(); "
+    "f = lambda x: jax.lax.fori_loop(0, 50, lambda i, v: jnp.sin(v) * 1.5, x); "
+    "text = jax.jit(f).lower(jnp.ones((15, 64))).compile().as_text(); "
+    "print(before); print(os.environ.get('XLA_FLAGS')); "
+    "print(text.count('xla_cpu_small_call'), backend.small_loop_kernels_on())")
+
+
+def _probe_small_loops(**env):
+    base = {k: v for k, v in os.environ.items()
+            if k not in ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES", "JAXMVD_SMALL_LOOP_BYTES")}
+    base = {k: v for k, v in dict(base, **env).items() if v is not None}
+    proc = subprocess.run([sys.executable, "-c", SMALL_LOOP_PROBE], capture_output=True,
+                          text=True, cwd=ROOT, env=dict(base, PYTHONPATH=str(ROOT)), timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout.splitlines(), [ln for ln in proc.stderr.splitlines()
+                                      if ln.startswith("jaxmvd")]
+
+
+def test_import_jaxmvd_compiles_small_loops_into_one_kernel_then_restores_xla_flags():
+    """`import jaxmvd` raises XLA's small-loop threshold through XLA_FLAGS (read when the backend
+    starts: the loop of 50 steps is then one kernel), and takes the flag back out after; 0
+    keeps XLA's default (no kernel for this loop), a user's own extra options are left alone,
+    and a bad value is one line and XLA's default."""
+    out, err = _probe_small_loops()
+    flag = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1073741824"
+    assert out == [flag, "None", "1 True"] and not err, (out, err)
+    out, err = _probe_small_loops(JAXMVD_SMALL_LOOP_BYTES="0")
+    assert out == ["None", "None", "0 False"] and not err, (out, err)
+    own = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=0"
+    out, err = _probe_small_loops(XLA_FLAGS=own)
+    assert out == [own, own, "0 False"] and not err, (out, err)
+    out, err = _probe_small_loops(JAXMVD_SMALL_LOOP_BYTES="lots")
+    assert out == ["None", "None", "0 False"], out
+    assert err == ["jaxmvd: JAXMVD_SMALL_LOOP_BYTES='lots' must be an integer >= 0 (bytes; 0 "
+                   "keeps XLA's default); XLA's default threshold is kept"], err
+
+
 def test_the_flags_offer_the_registries_names():
     """The jax-free names the parser offers before a registry is imported are the registry's
     own once it is (jaxmvd.fields.check_built_in refuses a registry that differs at import)."""
