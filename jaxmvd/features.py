@@ -27,6 +27,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+# Up to this many query states, `dot_many` and `kernel_matrix` take them one at a time.
+SPLIT_STATES = 4
+
 
 @dataclasses.dataclass(frozen=True)
 class RBF:
@@ -101,6 +104,11 @@ class RBF:
         The first axis is contracted first: measured on the CPU, that is faster than starting
         from the last (see benchmarks/results/HISTORY.md).
         """
+        if 1 < gs.shape[0] <= SPLIT_STATES:
+            # A few states: one matrix-vector pass per state. XLA's CPU backend would hand
+            # the batched product to a library kernel, which keeps the episode's loop out of
+            # its one-kernel small loops (jaxmvd.backend.use_small_loop_kernels).
+            return jnp.stack([self.dot_many(w, gs[j:j + 1])[0] for j in range(gs.shape[0])])
         first, *rest = self._per_axis(gs)
         if gs.shape[0] == 1 and self.dim >= 3:
             # One state and slabs w[a] of n^(d-2) m entries: an unrolled sum of the slabs is
@@ -126,6 +134,9 @@ class RBF:
 
     def kernel_matrix(self, g1, g2):
         """phi(s_i) . phi(s'_j) for factors g1 (k, d, m) and g2 (q, d, m): shape (k, q)."""
+        if 1 < g2.shape[0] <= SPLIT_STATES:   # a few states: one at a time (`dot_many`)
+            return jnp.concatenate([self.kernel_matrix(g1, g2[j:j + 1])
+                                    for j in range(g2.shape[0])], axis=1)
         return self.kappa**2 * jnp.prod(jnp.einsum("idm,jdm->ijd", g1, g2), axis=-1)
 
     def add_outer_sum(self, w, coef, gs):

@@ -1,6 +1,8 @@
 """The executor's XLA compiler options on CPU (`trainer.CPU_COMPILER_OPTIONS`): passed to every
 compile of a program on CPU devices, and the results are bit for bit those of XLA's defaults in
-all four paper cells (the options change how the program runs, not what it computes)."""
+all four paper cells (the options change how the program runs, not what it computes); and,
+with jaxmvd's small-loop threshold, the paper cells' episode loops compiled into one kernel
+each."""
 from __future__ import annotations
 
 import jax
@@ -53,3 +55,43 @@ def test_options_leave_the_results_bit_for_bit(monkeypatch, seen, env, est):
     for name in FIELDS:
         np.testing.assert_array_equal(getattr(with_options, name), getattr(defaults, name),
                                       err_msg=name)
+
+
+@pytest.mark.parametrize("env,est", [("pendulum", "mvd"), ("pendulum", "sf"),
+                                     ("mountaincar", "mvd"), ("mountaincar", "sf")])
+def test_the_episode_loops_compile_into_small_loop_kernels(monkeypatch, env, est):
+    """With jaxmvd's small-loop threshold (`jaxmvd.backend.use_small_loop_kernels`), XLA
+    compiles the training episode's blocks and steps and the evaluation episode each into one
+    kernel: below the epochs' loop no while loop is left to run thunk by thunk (a scatter, or a
+    batched product handed to a library kernel, in a step would keep it there)."""
+    import sys
+    from pathlib import Path
+
+    from jaxmvd import backend
+    if not backend.small_loop_kernels_on():
+        pytest.skip("JAXMVD_SMALL_LOOP_BYTES=0, XLA_FLAGS' own extra options, or JAX started "
+                    "before jaxmvd was imported")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import thunks
+
+    compiled = []
+    original = jax.stages.Lowered.compile
+
+    def compile(self, compiler_options=None):
+        compiled.append(original(self, compiler_options=compiler_options))
+        return compiled[-1]
+    monkeypatch.setattr(jax.stages.Lowered, "compile", compile)
+    trainer.clear_compile_cache()
+    train(_small(env, est).replace(num_seeds=4), 0)   # 2 lanes a device: batched slot writes
+    trainer.clear_compile_cache()
+    comps, entry = thunks.parse_hlo(compiled[-1].as_text())
+
+    def walk(row):
+        yield row
+        for child in row["children"]:
+            yield from walk(child)
+    rows = list(walk(thunks.tree(comps, entry)))
+    # the program, and at most its epochs' loop (a small cell's is one kernel too)
+    assert [r["label"] for r in rows] in (["program"], ["program", "epoch"]), [
+        r["label"] for r in rows]
+    assert 'xla_cpu_small_call="true"' in compiled[-1].as_text()
