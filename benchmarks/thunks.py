@@ -11,6 +11,11 @@ what JAX traced them from (the training episode's blocks and steps, the evaluati
 PRNG's rolled threefry loops), then the thunks one epoch executes per device and each part's
 share (a Pendulum episode never terminates early, so its steps are the episode length; for
 MountainCar, whose episodes end at the flag, the count is the upper bound).
+
+With jaxmvd's small-loop threshold (`jaxmvd.backend.use_small_loop_kernels`) XLA compiles each
+of these loops into one kernel, with no thunks inside; this script counts the thunk program XLA
+makes without it (it sets JAXMVD_SMALL_LOOP_BYTES=0 unless the environment sets it), the one
+the small-loop kernels replace.
 """
 from __future__ import annotations
 
@@ -103,6 +108,7 @@ def main(argv=None) -> None:
     p.add_argument("--env", default="pendulum", choices=["pendulum", "mountaincar"])
     p.add_argument("--estimator", default="mvd", choices=["sf", "mvd"])
     args = p.parse_args(argv)
+    os.environ.setdefault("JAXMVD_SMALL_LOOP_BYTES", "0")
     dump = tempfile.mkdtemp(prefix="jaxmvd-hlo-")
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --xla_dump_to={dump} "
                                "--xla_dump_hlo_as_text --xla_dump_hlo_pass_re=^$")
