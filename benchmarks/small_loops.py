@@ -1,7 +1,8 @@
 """XLA's small-loop kernels (`jaxmvd.backend.use_small_loop_kernels`) on and off: the speed of
 the four paper cells, and whether they learn alike.
 
-    python benchmarks/small_loops.py [--runs 300] [--rounds 2] [--out benchmarks/results/small_loops.md]
+    python benchmarks/small_loops.py [--runs 300] [--rounds 2]
+                                     [--out benchmarks/results/small_loops.md]
 
 XLA reads the threshold once, when its backend starts, so each side runs in its own process:
 "off" with JAXMVD_SMALL_LOOP_BYTES=0 (XLA's default), "on" with jaxmvd's default. The kernels
@@ -81,8 +82,8 @@ def table(results: dict, args, loads) -> str:
              f"round(s) of alternating processes (load average {loads[0]:.2f} at the start, "
              f"{loads[1]:.2f} at the end); \"on\" used jaxmvd's threshold: "
              f"{on['small_loops']}, \"off\": {off['small_loops']}.", "",
-             "| cell | ms per run-epoch, off | on | off / on | Table 2, off | Table 2, on | on inside "
-             "off's 95% CI | Welch p, training return | Welch p, evaluation return |",
+             "| cell | ms per run-epoch, off | on | off / on | Table 2, off | Table 2, on | "
+             "on inside off's 95% CI | Welch p, training return | Welch p, evaluation return |",
              "|---|---|---|---|---|---|---|---|---|"]
     for env, est in CELLS:
         key = f"{env}/{est}"

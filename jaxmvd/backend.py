@@ -213,5 +213,5 @@ def enable_compilation_cache(path=None) -> Path:
 
 
 __all__ = ["use_all_cores", "use_small_loop_kernels", "small_loop_bytes", "small_loop_kernels_on",
-           "backend_started", "start_backend", "start_jax", "one_core_warning", "enable_compilation_cache", "default_cache_dir",
-           "cores"]
+           "backend_started", "start_backend", "start_jax", "one_core_warning",
+           "enable_compilation_cache", "default_cache_dir", "cores"]
