@@ -498,11 +498,7 @@ class A2C(shared.ParamsRunner):
         if self.truth:  # against the truth at the epoch's starting theta and sigma
             out["grad_cosine"] = diagnostics.cosine_similarity(
                 first, shared.true_gradient(self, cfg, start.theta, sigma))
-            if callable(getattr(self.base, "exact_return", None)):
-                K, b = shared.linear_gain(start.theta)
-                out.update(true_return=self.base.exact_return(K, b, jnp.zeros_like(sigma),
-                                                              cfg.gamma),
-                           true_return_sigma=self.base.exact_return(K, b, sigma, cfg.gamma))
+            out.update(shared.true_returns(self, cfg, start.theta, sigma))
         if learn:
             out.update(finite=out["finite"] & within_bound(log_sigma))
             if probing:

@@ -447,16 +447,13 @@ class GeneralAC(shared.ParamsRunner):
         draws, sq = self.truth_draws(cfg, nets, txs, params, sigma, key,
                                      cfg.truth_samples or TRUTH_SAMPLES)
         mean = jax.tree.map(lambda x: jnp.mean(x, axis=0), draws)
-        K, b = shared.linear_gain(params.theta)
         out = dict(probe_cosine=diagnostics.cosine_similarity(mean, truth),
                    probe_rel_error=diagnostics.relative_error(mean, truth),
                    probe_noise_floor=diagnostics.noise_floor(draws, truth),
                    probe_bias=diagnostics.bias(draws, truth),
                    grad_snr_norm=diagnostics.snr_norm(draws),
                    grad_snr_unbiased=diagnostics.snr_unbiased(draws))
-        if callable(getattr(self.base, "exact_return", None)):
-            out.update(true_return=self.base.exact_return(K, b, jnp.zeros_like(sigma), cfg.gamma),
-                       true_return_sigma=self.base.exact_return(K, b, sigma, cfg.gamma))
+        out.update(shared.true_returns(self, cfg, params.theta, sigma))
         if sq is not None:
             out["critic_value_error"] = jnp.sqrt(jnp.sum(sq[0]) / jnp.sum(sq[1]))
         return truth, out

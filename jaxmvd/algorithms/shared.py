@@ -200,6 +200,17 @@ def true_gradient(run, cfg, theta, sigma):
     return dict(w=dK.T, b=db)
 
 
+def true_returns(run, cfg, theta, sigma) -> dict:
+    """{true_return: exact J of the linear policy theta at sigma = 0, true_return_sigma: at
+    sigma} (`env.exact_return`), or {} on an env without it."""
+    base = getattr(run.env, "unwrapped", run.env)
+    if not callable(getattr(base, "exact_return", None)):
+        return {}
+    K, b = linear_gain(theta)
+    return dict(true_return=base.exact_return(K, b, jnp.zeros_like(sigma), cfg.gamma),
+                true_return_sigma=base.exact_return(K, b, sigma, cfg.gamma))
+
+
 def evaluate(run, mean, theta, key):
     """One episode with the mean action mu(s) = mean(theta, s) ("Evaluate policy"): its return
     and steps (every algorithm's; `mean` is the actor's apply, or the fast path's RBF dot)."""
@@ -214,6 +225,6 @@ def evaluate(run, mean, theta, key):
 
 
 __all__ = ["Params", "ParamsRunner", "INIT_STREAM", "Q_DRAW_STREAM", "dims", "critic_input", "timed_value_fn",
-           "has_exact_gradient", "nets", "optimisers",
+           "has_exact_gradient", "true_returns", "nets", "optimisers",
            "feature_count", "flat_weights", "initial_params", "shape_action", "actor_scale",
            "value_fn", "q_fn", "VARIANCE_OUTPUTS", "probes_variance", "probe", "linear_gain", "true_gradient", "evaluate"]
