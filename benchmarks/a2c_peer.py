@@ -49,6 +49,8 @@ import sys
 import time
 from pathlib import Path
 
+from benchmark_output import write_whole
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -253,11 +255,7 @@ def main(argv=None) -> None:
     md = table(rows, args, (load0, os.getloadavg()[0]))
     print(md)
     if args.out:
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(f".{out.name}.tmp")
-        tmp.write_text(md)
-        tmp.replace(out)
+        write_whole(args.out, md)
 
 
 if __name__ == "__main__":

@@ -41,6 +41,8 @@ import sys
 import time
 from pathlib import Path
 
+from benchmark_output import write_whole
+
 ROOT = Path(__file__).resolve().parents[1]
 CELLS = [("pendulum", "sf"), ("pendulum", "mvd"), ("mountaincar", "sf"), ("mountaincar", "mvd")]
 PAPER_CPU_S = {("pendulum", "sf"): 76, ("pendulum", "mvd"): 200,
@@ -250,12 +252,8 @@ def main(argv=None) -> None:
                arithmetic=dict(trainer_gflops=trainer_gflops, matmul_gflops=matmul_gflops,
                                macs_per_run_step=macs_per_step))
     md = markdown(out)
-    folder = Path(args.out)
-    folder.mkdir(parents=True, exist_ok=True)
-    for name, text in (("cpu_time.json", json.dumps(out, indent=2)), ("cpu_time.md", md)):
-        tmp = folder / f".{name}.tmp"
-        tmp.write_text(text)
-        tmp.replace(folder / name)
+    write_whole(Path(args.out) / "cpu_time.json", json.dumps(out, indent=2))
+    write_whole(Path(args.out) / "cpu_time.md", md)
     print()
     print(md)
 

@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark_output import write_whole
+
 HERE = Path(__file__).resolve().parent
 CELLS = ("pendulum:sf", "pendulum:mvd", "mountaincar:sf", "mountaincar:mvd")
 
@@ -108,10 +110,7 @@ def main(argv=None):
     text = "\n".join(lines + [""] + summary + [
         "", f"Load average (1, 5, 15 min) at the end: {load[0]:.2f}, {load[1]:.2f}, "
         f"{load[2]:.2f}", ""])
-    args.out.mkdir(parents=True, exist_ok=True)
-    tmp = args.out / "lane_use.md.tmp"
-    tmp.write_text(text)
-    tmp.replace(args.out / "lane_use.md")
+    write_whole(args.out / "lane_use.md", text)
     print(f"wrote {args.out / 'lane_use.md'}")
 
 

@@ -29,6 +29,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from benchmark_output import write_whole
+
 ROOT = Path(__file__).resolve().parents[1]
 CELLS = (("pendulum", "sf"), ("pendulum", "mvd"), ("mountaincar", "sf"), ("mountaincar", "mvd"))
 SIDES = {"off": "0", "on": ""}
@@ -130,11 +132,7 @@ def main(argv=None) -> None:
     md = table(results, args, (load0, os.getloadavg()[0]))
     print(md)
     if args.out:
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(f".{out.name}.tmp")
-        tmp.write_text(md)
-        tmp.replace(out)
+        write_whole(args.out, md)
 
 
 if __name__ == "__main__":
