@@ -139,6 +139,15 @@ class RBF:
                                     for j in range(g2.shape[0])], axis=1)
         return self.kappa**2 * jnp.prod(jnp.einsum("idm,jdm->ijd", g1, g2), axis=-1)
 
+    def kernel_columns(self, gt, g2):
+        """`kernel_matrix(g1, g2)` for g1 stored by column, gt = g1 moved to (d, m, k): the
+        layout XLA's CPU dot takes it in, so that a buffer of factors kept this way is read in
+        place (stored as (k, d, m), it was transposed into a copy at every step)."""
+        if 1 < g2.shape[0] <= SPLIT_STATES:   # a few states: one at a time (`dot_many`)
+            return jnp.concatenate([self.kernel_columns(gt, g2[j:j + 1])
+                                    for j in range(g2.shape[0])], axis=1)
+        return self.kappa**2 * jnp.prod(jnp.einsum("dmi,jdm->ijd", gt, g2), axis=-1)
+
     def add_outer_sum(self, w, coef, gs):
         """w + sum_j coef_j phi(s_j) for factors gs (K, d, m): a rank-K update of the tensor w.
 

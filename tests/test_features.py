@@ -261,3 +261,26 @@ def test_add_outer_sum_is_the_rank_k_update(case):
     np.testing.assert_allclose(np.asarray(rbf.unpad(jnp.asarray(got))), want, rtol=1e-4,
                                atol=1e-5 * scale_of(want))
     np.testing.assert_array_equal(got[..., n:], np.asarray(w)[..., n:])
+
+
+@pytest.mark.parametrize("case", CASES, ids=IDS)
+@pytest.mark.parametrize("queries", [1, 3, 6])
+def test_kernel_columns_is_the_kernel_matrix_of_states_stored_by_column(case, queries):
+    """kernel_columns(gt, g2)[i, j] = phi(s_i) . phi(s'_j) for the factors of s_i stored by
+    column (d, m, k), the layout the trainer's buffer keeps, against Appendix A; one query state,
+    a few (taken one at a time) and more."""
+    low, high, n, width = case
+    rbf = RBF(low, high, n, width, lane=8)
+    obs = observations(low, high, 5, count=6)
+    buffered, queried = obs[:8], obs[8:8 + queries]
+    gt = jnp.moveaxis(jnp.stack([rbf.factors(jnp.asarray(o)) for o in buffered]), 0, -1)
+    g2 = jnp.stack([rbf.factors(jnp.asarray(o)) for o in queried])
+    got = np.asarray(rbf.kernel_columns(gt, g2))
+    ref = [appendix_a(o, low, high, n, width) for o in buffered], \
+        [appendix_a(o, low, high, n, width) for o in queried]
+    want = np.array([[a @ b for b in ref[1]] for a in ref[0]])
+    scale = np.array([[np.abs(a) @ np.abs(b) for b in ref[1]] for a in ref[0]])
+    assert got.shape == (len(buffered), queries)
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=float(1e-6 * scale.max()) + 1e-30)
+    np.testing.assert_allclose(got, np.asarray(rbf.kernel_matrix(jnp.moveaxis(gt, -1, 0), g2)),
+                               rtol=1e-5, atol=float(1e-6 * scale.max()) + 1e-30)

@@ -97,6 +97,21 @@ class FastAC(Runner):
     """The paper's actor-critic on the fast path, closed over the static set-up (env, features,
     sizes)."""
 
+    def lanes_per_group(self, cfg, devices):
+        """1 on CPU devices where a vmapped group would idle: the env's episodes can end early
+        (a group's loop runs until its longest episode has ended; MountainCar: 31% of its
+        lane-steps idle, `benchmarks/lane_use.py`) or MVD steps its branches (vmapped, they
+        cost more per lane than one lane alone). On the CPU the episode's loop is one compiled
+        kernel (`jaxmvd.backend.use_small_loop_kernels`) that steps its lanes one by one, so a
+        group of one lane loses little and ends each episode at its own end. Else (Pendulum's
+        SF, and every GPU) the executor's groups. Measured: `benchmarks/lane_groups.py`."""
+        if not all(d.platform == "cpu" for d in devices):
+            return None
+        base = getattr(self.env, "unwrapped", self.env)
+        if est.get(cfg.estimator).has_branches or getattr(base, "terminates_early", True):
+            return 1
+        return None
+
     def rbf(self, cfg):
         return RBF(self.low, self.high, cfg.rbf_per_dim, cfg.rbf_width, lane=LANE)
 
@@ -158,9 +173,8 @@ class FastAC(Runner):
             # Execute them in env from s_t: observe s_{t+1}, r_{t+1} (and the branches' s', r).
             nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions[:, None])
         g_next = rbf.factors(nxt.obs)
-        # The buffered states and, in the last row, s_t (next into the buffer).
-        k_all = rbf.kernel_matrix(jnp.concatenate([w.g, g[None]]), g_next)
-        k_buf, k_next = k_all[:-1], k_all[-1]   # phi(s_j) . phi(s'), phi(s_t) . phi(s')
+        k_buf = rbf.kernel_columns(w.gt, g_next)        # phi(s_j) . phi(s'), s_j buffered
+        k_next = rbf.kernel_columns(g[..., None], g_next)[0]  # phi(s_t) . phi(s') (next in)
         v_next = w.values(rbf, CRITIC, g_next, k_buf)  # V(s_{t+1}) (and V(s+-)), old critic
         keep = self.continuation(cfg, nxt.done, t)
         if branches and from_next:              # the branches' own continuation
