@@ -58,6 +58,8 @@ class ClassicControlEnv(Env):
     params_cls: ClassVar[type]
     positive_params: ClassVar[tuple[str, ...]] = ()
     max_episode_steps: ClassVar[int]
+    # Whether an episode can end before the time limit (a goal or a failure state).
+    terminates_early: ClassVar[bool] = True
     observation_low: ClassVar[np.ndarray]
     observation_high: ClassVar[np.ndarray]
     action_low: ClassVar[float]

@@ -37,6 +37,7 @@ class Pendulum(ClassicControlEnv):
     params_cls = PendulumParams
     positive_params = ("max_speed", "max_torque", "dt", "m", "l")
     max_episode_steps = 200
+    terminates_early = False
     observation_low = np.array([-1.0, -1.0, -8.0], np.float32)
     observation_high = np.array([1.0, 1.0, 8.0], np.float32)
     action_low = -2.0

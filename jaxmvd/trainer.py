@@ -6,8 +6,10 @@ writes the interface down); `algorithms.make_runner` picks the one of `cfg.algor
 run (seed x repeat) is a `vmap` lane, and the lanes are sharded over the devices, each device's
 share in groups of at most GROUP_LANES lanes (and, in a sweep, of one point's share of a device)
 one after the other (a `lax.map`, `Runner.grouped_chunk`), so that a group's weights stay in the
-CPU's cache; epochs are a `lax.scan`. A switch of estimator (`Config.switch_estimator`) runs as
-phases of the chunk loop, each phase compiled with its own estimator (`chunks`).
+CPU's cache; a runner may ask for smaller groups (`Runner.lanes_per_group`: the paper's fast
+path on the CPU, one lane a group where vmapped lanes would idle); epochs are a `lax.scan`.
+A switch of estimator (`Config.switch_estimator`) runs as phases of the chunk loop, each phase
+compiled with its own estimator (`chunks`).
 
 `train` and `jaxmvd.sweep` run through one executor, `execute`: lanes (runs, and for a sweep
 points x runs with one Config leaf value per lane), placed on the devices by `place_inputs`,
@@ -235,7 +237,8 @@ def execute(cfg: Config, keys, env, runner, *, lane_values=None, devices=None,
 
     keys: (N,) run keys, one per lane. lane_values: Config leaf name -> (N,) values, one per lane
     (a sweep's points, cfg.num_runs lanes each); the other leaves are cfg's. group_lanes: the
-    most lanes of a group (default: `lane_layout`'s choice). Returns (outs, theta,
+    most lanes of a group (default: the runner's `lanes_per_group`, else `lane_layout`'s
+    choice). Returns (outs, theta,
     eta, timings): outs maps each of the runner's `epoch` output names to an (N, epochs, ...) NumPy
     array, theta and eta are the final weights (N, F), flattened (`runner.weights`).
     """
@@ -244,7 +247,8 @@ def execute(cfg: Config, keys, env, runner, *, lane_values=None, devices=None,
     chunk = min(cfg.epochs if chunk is None else int(chunk), cfg.epochs)
     devices = tuple(jax.devices() if devices is None else devices)
     mesh = Mesh(np.array(devices), ("runs",))
-    n_pad, groups = lane_layout(n, cfg.num_runs, len(devices), group_lanes)
+    most = group_lanes or runner.lanes_per_group(cfg, devices)
+    n_pad, groups = lane_layout(n, cfg.num_runs, len(devices), most)
     if n_pad > n:  # padding lanes: more keys from the same root, the last lane's values
         keys = jnp.concatenate([keys, jax.random.split(keys[-1], n_pad - n)])
         lane_values = {k: np.concatenate([v, np.repeat(v[-1:], n_pad - n)])

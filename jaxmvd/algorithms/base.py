@@ -22,6 +22,8 @@ defines, beside the lane plumbing given here once (`chunk`, `grouped_chunk`, `co
 - `feature_count(cfg)`: the actor's features or parameters per run (env_info num_features);
 - `env_steps_per_epoch(cfg)`: the env steps of one epoch where the algorithm counts them
   (Result.env_steps; default None: not reported);
+- `lanes_per_group(cfg, devices)`: the most lanes of a group its program runs best with on
+  those devices (default None: the executor's choice, `jaxmvd.trainer.lane_layout`);
 - `memory_per_run(cfg, env)` (classmethod): what one run holds, as `MemoryPart`s (default: the
   weights, `jaxmvd.spec.weight_bytes`); `bytes_per_run` sums them, and `check_memory` refuses a
   config whose runs together hold more than max_weight_bytes, before anything compiles.
@@ -93,6 +95,11 @@ class Runner(abc.ABC):
 
     def env_steps_per_epoch(self, cfg) -> Optional[int]:
         """The env steps of one epoch, the same for every run; None where not counted."""
+        return None
+
+    def lanes_per_group(self, cfg, devices) -> Optional[int]:
+        """The most lanes of a group (one `vmap`, the groups one after the other) this program
+        runs best with on `devices`; None: the executor's choice."""
         return None
 
     @classmethod
