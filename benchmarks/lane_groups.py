@@ -5,8 +5,8 @@ group where vmapped lanes would idle (`FastAC.lanes_per_group`), on the four pap
                                      [--out benchmarks/results/lane_groups.md]
 
 "vmapped": every device's 15 lanes in one vmapped group, whose episode loops run until the
-group's longest episode has ended (`benchmarks/lane_use.py` counts the idle lane-steps);
-"runner": the runner's groups, one lane a group for MountainCar and for MVD (Pendulum SF keeps
+group's longest episode has ended (`benchmarks/lane_use.py --vmapped` counts the idle
+lane-steps); "runner": the runner's groups, one lane a group for MountainCar (Pendulum keeps
 the vmapped group, so its two sides run the same program). A vmapped lane orders a few float
 sums differently from a lane alone, so the results differ in their last bits and, after many
 chaotic steps, in their runs; what must not change is what the runs learn. Per paper cell: the
@@ -28,7 +28,7 @@ def prepare(side: str) -> str:
     if side == "vmapped":
         FastAC.lanes_per_group = lambda self, cfg, devices: None
         return "the executor's groups (one vmapped group of 15 lanes a device)"
-    return "FastAC.lanes_per_group's (one lane a group, but Pendulum SF)"
+    return "FastAC.lanes_per_group's (one lane a group for MountainCar)"
 
 
 def main(argv=None) -> None:

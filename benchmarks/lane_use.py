@@ -3,8 +3,10 @@
     python benchmarks/lane_use.py                 # the four paper cells, 30 runs x 500 epochs
     python benchmarks/lane_use.py --epochs 100 --cells mountaincar:sf
 
-Every run is a `vmap` lane, and a device's lanes run in groups (`jaxmvd.trainer.lane_layout`)
-whose episode loops step until the group's longest episode has ended: the training episode in
+Every run is a `vmap` lane, and a device's lanes run in groups (`jaxmvd.trainer.lane_layout`,
+with the runner's `lanes_per_group`: one lane a group for MountainCar on the CPU;
+--vmapped counts the executor's vmapped groups instead) whose episode loops step until the
+group's longest episode has ended: the training episode in
 blocks of `fast_ac.BLOCK` steps, the evaluation episode step by step. A lane whose episode has
 ended is stepped and its results thrown away. From `Result.episode_length` and
 `Result.eval_length` (the steps of each run's episodes) and the layout this prints, per cell,
@@ -42,13 +44,17 @@ def fractions(lengths: np.ndarray, per_group: int, block: int = 1):
     return useful / executed, useful, executed
 
 
-def measure(env: str, estimator: str, epochs: int, seed: int):
+def measure(env: str, estimator: str, epochs: int, seed: int, vmapped: bool = False):
     import jax
-    from jaxmvd import Config, train, trainer
+
+    import envs
+    from jaxmvd import Config, algorithms, train, trainer
     from jaxmvd.algorithms.fast_ac import BLOCK
     cfg = Config.paper(env, estimator, epochs=epochs)
     devices = len(jax.devices())
-    padded, groups = trainer.lane_layout(cfg.num_runs, cfg.num_runs, devices)
+    most = None if vmapped else algorithms.make_runner(cfg, envs.make(env)).lanes_per_group(
+        cfg, jax.devices())
+    padded, groups = trainer.lane_layout(cfg.num_runs, cfg.num_runs, devices, most)
     if padded != cfg.num_runs:
         raise SystemExit(f"{cfg.num_runs} runs pad to {padded} lanes on {devices} devices: the "
                          "padding lanes' episodes are not reported; choose runs that divide")
@@ -78,6 +84,9 @@ def main(argv=None):
     parser.add_argument("--cells", default=",".join(CELLS),
                         help=f"comma list of env:estimator (default {','.join(CELLS)})")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--vmapped", action="store_true", help="count the lane-steps of the "
+                        "executor's vmapped groups, not of the runner's (the results are those "
+                        "of the runner's groups either way)")
     parser.add_argument("--out", type=Path, default=HERE / "results")
     args = parser.parse_args(argv)
     cells = [c.split(":") for c in args.cells.split(",")]
@@ -88,7 +97,8 @@ def main(argv=None):
                      "mountaincar and estimator sf or mvd; --epochs >= 1")
     os.environ.setdefault("JAX_NUM_CPU_DEVICES", str(os.cpu_count() or 1))
     import jax
-    lines = [f"Measured by `python benchmarks/lane_use.py --epochs {args.epochs}` on "
+    flag = " --vmapped" if args.vmapped else ""
+    lines = [f"Measured by `python benchmarks/lane_use.py --epochs {args.epochs}{flag}` on "
              f"{len(jax.devices())} {jax.devices()[0].platform} device(s), jax {jax.__version__}; "
              "paper preset, 30 runs per cell. Useful fraction = lane-steps of live episodes / "
              "lane-steps the loop executed (groups of lanes run to their longest episode).", "",
@@ -97,7 +107,7 @@ def main(argv=None):
              "longest |", "|---|---|---|---|---|---|---|---|"]
     summary = []
     for env, est in cells:
-        m = measure(env, est, args.epochs, args.seed)
+        m = measure(env, est, args.epochs, args.seed, args.vmapped)
         for name, r in m["rows"].items():
             q = " / ".join(f"{v:.3f}" for v in r["q"])
             lines.append(f"| {m['cell']} | {name} | {r['frac']:.3f} | {q} | {r['early']:.3f} | "
@@ -110,8 +120,9 @@ def main(argv=None):
     text = "\n".join(lines + [""] + summary + [
         "", f"Load average (1, 5, 15 min) at the end: {load[0]:.2f}, {load[1]:.2f}, "
         f"{load[2]:.2f}", ""])
-    write_whole(args.out / "lane_use.md", text)
-    print(f"wrote {args.out / 'lane_use.md'}")
+    name = "lane_use-vmapped.md" if args.vmapped else "lane_use.md"
+    write_whole(args.out / name, text)
+    print(f"wrote {args.out / name}")
 
 
 if __name__ == "__main__":

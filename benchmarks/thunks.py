@@ -85,9 +85,13 @@ def trip_count(comps, cond: str):
     return None
 
 
-def tree(comps, name, label_="program", depth=0, rows=None):
-    """Rows (depth, label, computation, thunk counts, whiles) of the loop tree from `name`."""
+def tree(comps, name, label_="program", depth=0, rows=None, groups=False):
+    """Rows (depth, label, computation, thunk counts, whiles) of the loop tree from `name`.
+    groups: the program's loop is the device's lane groups one after the other (a `lax.map`,
+    `trainer.lane_layout` gave more than one group), the epochs' scan inside it."""
     rows = [] if rows is None else rows
+    if groups and depth == 1:
+        label_ = "lane groups (one after the other)"
     ops = instructions(comps[name])
     counts = collections.Counter(op for op, _ in ops if op not in FREE)
     row = dict(depth=depth, label=label_, name=name, counts=counts, children=[])
@@ -96,7 +100,9 @@ def tree(comps, name, label_="program", depth=0, rows=None):
         if op == "while":
             body = re.search(r"body=%?([\w.\-]+)", line).group(1)
             cond = re.search(r"condition=%?([\w.\-]+)", line).group(1)
-            child = tree(comps, body, label(comps, body, cond, depth + 1), depth + 1, rows)
+            inner = depth + 1 - (groups and depth >= 1)   # the depth below the groups' loop
+            child = tree(comps, body, label(comps, body, cond, inner), depth + 1, rows,
+                         groups)
             cond_thunks = sum(1 for o, _ in instructions(comps[cond]) if o not in FREE)
             child.update(cond_thunks=cond_thunks, trips=trip_count(comps, cond))
             row["children"].append(child)
@@ -115,6 +121,7 @@ def main(argv=None) -> None:
     sys.path.insert(0, str(ROOT))
     import jax
 
+    import envs
     import jaxmvd
     import jaxmvd.algorithms.fast_ac
     from jaxmvd import Config, train
@@ -127,7 +134,10 @@ def main(argv=None) -> None:
         sys.exit(f"thunks.py: no optimised HLO of the trainer's program in {dump}")
     comps, entry = parse_hlo(files[-1].read_text())
     length = result.env_info["episode_length"]
-    root = tree(comps, entry)
+    runner = jaxmvd.algorithms.make_runner(cfg, envs.make(cfg.env))
+    _, groups = jaxmvd.trainer.lane_layout(cfg.num_runs, cfg.num_runs, len(jax.devices()),
+                                           runner.lanes_per_group(cfg, jax.devices()))
+    root = tree(comps, entry, groups=groups > 1)
     blocks = -(-length // jaxmvd.algorithms.fast_ac.BLOCK)
 
     def walk(row):
@@ -163,7 +173,7 @@ def main(argv=None) -> None:
         else:
             per[c["label"]] += own
     total = sum(per.values())
-    print(f"# thunks executed per epoch and device ({length}-step episodes, {blocks} blocks)")
+    print(f"# thunks executed per epoch and lane group ({length}-step episodes, {blocks} blocks)")
     for k, v in per.most_common():
         print(f"{k:36s} {v:7d}  {100 * v / total:5.1f}%")
     print(f"{'total':36s} {total:7d}")

@@ -7,7 +7,7 @@ run (seed x repeat) is a `vmap` lane, and the lanes are sharded over the devices
 share in groups of at most GROUP_LANES lanes (and, in a sweep, of one point's share of a device)
 one after the other (a `lax.map`, `Runner.grouped_chunk`), so that a group's weights stay in the
 CPU's cache; a runner may ask for smaller groups (`Runner.lanes_per_group`: the paper's fast
-path on the CPU, one lane a group where vmapped lanes would idle); epochs are a `lax.scan`.
+path on the CPU, one lane a group where episodes end early); epochs are a `lax.scan`.
 A switch of estimator (`Config.switch_estimator`) runs as phases of the chunk loop, each phase
 compiled with its own estimator (`chunks`).
 

@@ -10,7 +10,8 @@ import jax.stages
 import numpy as np
 import pytest
 
-from jaxmvd import Config, sweep, train, trainer
+import envs
+from jaxmvd import Config, algorithms, sweep, train, trainer
 
 FIELDS = ("returns", "eval_returns", "grad_variance", "actor_weights", "critic_weights")
 
@@ -82,16 +83,22 @@ def test_the_episode_loops_compile_into_small_loop_kernels(monkeypatch, env, est
         return compiled[-1]
     monkeypatch.setattr(jax.stages.Lowered, "compile", compile)
     trainer.clear_compile_cache()
-    train(_small(env, est).replace(num_seeds=4), 0)   # 2 lanes a device: batched slot writes
+    cfg = _small(env, est).replace(num_seeds=4)        # 2 lanes a device: batched slot writes
+    train(cfg, 0)
     trainer.clear_compile_cache()
     comps, entry = thunks.parse_hlo(compiled[-1].as_text())
+    # MountainCar's lanes run one a group (FastAC.lanes_per_group): the groups' loop first
+    runner = algorithms.make_runner(cfg, envs.make(env))
+    _, groups = trainer.lane_layout(cfg.num_runs, cfg.num_runs, len(jax.devices()),
+                                    runner.lanes_per_group(cfg, jax.devices()))
+    outer = ["program"] + (["lane groups (one after the other)"] if groups > 1 else [])
 
     def walk(row):
         yield row
         for child in row["children"]:
             yield from walk(child)
-    rows = list(walk(thunks.tree(comps, entry)))
-    # the program, and at most its epochs' loop (a small cell's is one kernel too)
-    assert [r["label"] for r in rows] in (["program"], ["program", "epoch"]), [
-        r["label"] for r in rows]
+    rows = list(walk(thunks.tree(comps, entry, groups=groups > 1)))
+    # the program (and its groups' loop), and at most its epochs' loop (a small cell's is one
+    # kernel too)
+    assert [r["label"] for r in rows] in (outer, outer + ["epoch"]), [r["label"] for r in rows]
     assert 'xla_cpu_small_call="true"' in compiled[-1].as_text()

@@ -1,5 +1,6 @@
-"""The paper's fast path on the CPU runs its lanes one a group where vmapped lanes would idle
-(`FastAC.lanes_per_group`), and the runs come out as those of vmapped groups."""
+"""The paper's fast path on the CPU runs its lanes one a group where vmapped lanes would idle,
+on an env whose episodes end early (`FastAC.lanes_per_group`), and the runs come out as those
+of vmapped groups."""
 from __future__ import annotations
 
 import jax
@@ -15,8 +16,8 @@ TINY = dict(num_seeds=2, num_repeats=2, epochs=3, episode_length=40, rbf_per_dim
 @pytest.mark.parametrize("env,estimator,want", [
     ("mountaincar", "sf", 1),     # episodes end at the goal, each at its own step
     ("mountaincar", "mvd", 1),
-    ("pendulum", "mvd", 1),       # MVD's branch steps
-    ("pendulum", "sf", None),     # every episode the same length, no branches: vmapped groups
+    ("pendulum", "mvd", None),    # every episode the same length: vmapped groups
+    ("pendulum", "sf", None),
 ])
 def test_one_lane_a_group_where_vmapped_lanes_would_idle(env, estimator, want):
     cfg = Config.paper(env, estimator)

@@ -282,15 +282,16 @@ def test_a_sweeps_groups_are_trains_program_for_one_point(monkeypatch):
 
     monkeypatch.setattr(trainer, "lane_layout", spy)
     devices = jax.devices()[:1]
-    cfg = TINY.replace(num_seeds=3, estimator="sf")  # 3 runs a point: one group of 3 in train
+    cfg = TINY.replace(num_seeds=3)            # 3 runs a point: one group of 3 lanes in train
     train(cfg, jax.random.key(0), devices=devices)
     sweep(cfg, jax.random.key(0), devices=devices, actor_lr=[1e-3, 3e-3, 1e-2, 3e-2])
     assert seen == [(3, 1), (12, 4)]           # the sweep: 4 groups of 3 lanes, one point each
-    # MVD's fast path asks for one lane a group on the CPU (FastAC.lanes_per_group): train and
-    # the sweep both run groups of one lane.
+    # MountainCar's fast path asks for one lane a group on the CPU (FastAC.lanes_per_group):
+    # train and the sweep both run groups of one lane.
     seen.clear()
-    train(TINY.replace(num_seeds=3), jax.random.key(0), devices=devices)
-    sweep(TINY.replace(num_seeds=3), jax.random.key(0), devices=devices, actor_lr=[1e-3, 3e-3])
+    car = TINY.replace(env="mountaincar", num_seeds=3)
+    train(car, jax.random.key(0), devices=devices)
+    sweep(car, jax.random.key(0), devices=devices, actor_lr=[1e-3, 3e-3])
     assert seen == [(3, 3), (6, 6)]
     # The paper's 5 x 30 runs on 2 devices: 5 groups of 15 a device, train's 15.
     assert layout(150, 30, 2) == (150, 5) and layout(30, 30, 2) == (30, 1)

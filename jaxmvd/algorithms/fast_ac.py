@@ -98,19 +98,17 @@ class FastAC(Runner):
     sizes)."""
 
     def lanes_per_group(self, cfg, devices):
-        """1 on CPU devices where a vmapped group would idle: the env's episodes can end early
-        (a group's loop runs until its longest episode has ended; MountainCar: 31% of its
-        lane-steps idle, `benchmarks/lane_use.py`) or MVD steps its branches (vmapped, they
-        cost more per lane than one lane alone). On the CPU the episode's loop is one compiled
-        kernel (`jaxmvd.backend.use_small_loop_kernels`) that steps its lanes one by one, so a
-        group of one lane loses little and ends each episode at its own end. Else (Pendulum's
-        SF, and every GPU) the executor's groups. Measured: `benchmarks/lane_groups.py`."""
+        """1 on CPU devices where the env's episodes can end early (`terminates_early`; an env
+        that does not say is taken to): a vmapped group's loop runs until its longest episode
+        has ended (MountainCar: 31% of its lane-steps idle, `benchmarks/lane_use.py
+        --vmapped`). On the CPU the episode's loop is one compiled kernel
+        (`jaxmvd.backend.use_small_loop_kernels`) that steps a group's lanes one by one, so a
+        group of one lane loses little and ends each episode at its own end. Else (Pendulum,
+        and every GPU) the executor's groups. Measured: `benchmarks/lane_groups.py`."""
         if not all(d.platform == "cpu" for d in devices):
             return None
         base = getattr(self.env, "unwrapped", self.env)
-        if est.get(cfg.estimator).has_branches or getattr(base, "terminates_early", True):
-            return 1
-        return None
+        return 1 if getattr(base, "terminates_early", True) else None
 
     def rbf(self, cfg):
         return RBF(self.low, self.high, cfg.rbf_per_dim, cfg.rbf_width, lane=LANE)
