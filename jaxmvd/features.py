@@ -163,6 +163,7 @@ class RBF:
             head = head[..., None] * g_k.reshape(g_k.shape[:1] + (1,) * (head.ndim - 1)
                                                  + g_k.shape[1:])
         # Materialise head: fused into the loop below, it would be recomputed for every entry.
+        # (XLA's CPU pipeline removes the barrier: none is left in its optimised HLO.)
         head = jax.lax.optimization_barrier(head)
         for j in range(coef.shape[0]):
             w = w + head[j][..., None] * last[j]
