@@ -6,7 +6,7 @@ as (c_j, factors of s_j) costs 1 + d*m numbers each, and a value is still exact:
 
     w . phi(x) = base . phi(x) + sum_j c_j phi(s_j) . phi(x),
 
-where phi(s_j) . phi(x) is a product of d short dot products (`RBF.kernel_matrix`). Every K steps
+where phi(s_j) . phi(x) is a product of d short dot products (`RBF.kernel_columns`). Every K steps
 the K updates are added to the base in one pass over it (`flush`).
 
 The actor and the critic are updated at the same states s_t, so one buffer of factors serves

@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-# Up to this many query states, `dot_many` and `kernel_matrix` take them one at a time.
+# Up to this many query states, `dot_many` and `kernel_columns` take them one at a time.
 SPLIT_STATES = 4
 
 
@@ -134,10 +134,7 @@ class RBF:
 
     def kernel_matrix(self, g1, g2):
         """phi(s_i) . phi(s'_j) for factors g1 (k, d, m) and g2 (q, d, m): shape (k, q)."""
-        if 1 < g2.shape[0] <= SPLIT_STATES:   # a few states: one at a time (`dot_many`)
-            return jnp.concatenate([self.kernel_matrix(g1, g2[j:j + 1])
-                                    for j in range(g2.shape[0])], axis=1)
-        return self.kappa**2 * jnp.prod(jnp.einsum("idm,jdm->ijd", g1, g2), axis=-1)
+        return self.kernel_columns(jnp.moveaxis(g1, 0, -1), g2)
 
     def kernel_columns(self, gt, g2):
         """`kernel_matrix(g1, g2)` for g1 stored by column, gt = g1 moved to (d, m, k): the
