@@ -52,9 +52,11 @@ def measure(env: str, estimator: str, epochs: int, seed: int, vmapped: bool = Fa
     from jaxmvd.algorithms.fast_ac import BLOCK
     cfg = Config.paper(env, estimator, epochs=epochs)
     devices = len(jax.devices())
-    most = None if vmapped else algorithms.make_runner(cfg, envs.make(env)).lanes_per_group(
-        cfg, jax.devices())
-    padded, groups = trainer.lane_layout(cfg.num_runs, cfg.num_runs, devices, most)
+    if vmapped:
+        padded, groups = trainer.lane_layout(cfg.num_runs, cfg.num_runs, devices)
+    else:
+        padded, groups = trainer.runner_layout(cfg, algorithms.make_runner(cfg, envs.make(env)),
+                                               jax.devices())
     if padded != cfg.num_runs:
         raise SystemExit(f"{cfg.num_runs} runs pad to {padded} lanes on {devices} devices: the "
                          "padding lanes' episodes are not reported; choose runs that divide")

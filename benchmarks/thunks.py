@@ -135,8 +135,7 @@ def main(argv=None) -> None:
     comps, entry = parse_hlo(files[-1].read_text())
     length = result.env_info["episode_length"]
     runner = jaxmvd.algorithms.make_runner(cfg, envs.make(cfg.env))
-    _, groups = jaxmvd.trainer.lane_layout(cfg.num_runs, cfg.num_runs, len(jax.devices()),
-                                           runner.lanes_per_group(cfg, jax.devices()))
+    _, groups = jaxmvd.trainer.runner_layout(cfg, runner, jax.devices())
     root = tree(comps, entry, groups=groups > 1)
     blocks = -(-length // jaxmvd.algorithms.fast_ac.BLOCK)
 

@@ -132,6 +132,16 @@ def lane_layout(n: int, point_runs: int, num_devices: int, most: Optional[int] =
     return shaped if shaped[0] <= plain[0] else plain
 
 
+def runner_layout(cfg: Config, runner, devices, n: Optional[int] = None,
+                  group_lanes: Optional[int] = None):
+    """(padded lanes, groups per device) that `execute` runs n lanes (default cfg.num_runs, one
+    `train` call) of runner's program with on devices: groups of at most group_lanes, else of
+    the runner's `lanes_per_group`, else `lane_layout`'s choice."""
+    devices = tuple(devices)
+    most = group_lanes or runner.lanes_per_group(cfg, devices)
+    return lane_layout(cfg.num_runs if n is None else n, cfg.num_runs, len(devices), most)
+
+
 def layout(n: int, num_devices: int, group_lanes: int = GROUP_LANES):
     """(padded lanes, groups per device): each device gets the same number of lanes, split into
     `groups` equal groups of at most group_lanes (one group, unpadded, when they fit)."""
@@ -237,8 +247,7 @@ def execute(cfg: Config, keys, env, runner, *, lane_values=None, devices=None,
 
     keys: (N,) run keys, one per lane. lane_values: Config leaf name -> (N,) values, one per lane
     (a sweep's points, cfg.num_runs lanes each); the other leaves are cfg's. group_lanes: the
-    most lanes of a group (default: the runner's `lanes_per_group`, else `lane_layout`'s
-    choice). Returns (outs, theta,
+    most lanes of a group (default: `runner_layout`'s choice). Returns (outs, theta,
     eta, timings): outs maps each of the runner's `epoch` output names to an (N, epochs, ...) NumPy
     array, theta and eta are the final weights (N, F), flattened (`runner.weights`).
     """
@@ -247,8 +256,7 @@ def execute(cfg: Config, keys, env, runner, *, lane_values=None, devices=None,
     chunk = min(cfg.epochs if chunk is None else int(chunk), cfg.epochs)
     devices = tuple(jax.devices() if devices is None else devices)
     mesh = Mesh(np.array(devices), ("runs",))
-    most = group_lanes or runner.lanes_per_group(cfg, devices)
-    n_pad, groups = lane_layout(n, cfg.num_runs, len(devices), most)
+    n_pad, groups = runner_layout(cfg, runner, devices, n, group_lanes)
     if n_pad > n:  # padding lanes: more keys from the same root, the last lane's values
         keys = jnp.concatenate([keys, jax.random.split(keys[-1], n_pad - n)])
         lane_values = {k: np.concatenate([v, np.repeat(v[-1:], n_pad - n)])
@@ -384,4 +392,4 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
 
 __all__ = ["train", "check", "run_keys", "clear_compile_cache", "execute", "make_result",
            "check_call", "warn_if_one_core", "GROUP_LANES", "CPU_COMPILER_OPTIONS", "lane_layout",
-           "layout", "group_lanes", "place_inputs", "fetch_outputs", "chunks"]
+           "runner_layout", "layout", "group_lanes", "place_inputs", "fetch_outputs", "chunks"]

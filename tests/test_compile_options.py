@@ -89,8 +89,7 @@ def test_the_episode_loops_compile_into_small_loop_kernels(monkeypatch, env, est
     comps, entry = thunks.parse_hlo(compiled[-1].as_text())
     # MountainCar's lanes run one a group (FastAC.lanes_per_group): the groups' loop first
     runner = algorithms.make_runner(cfg, envs.make(env))
-    _, groups = trainer.lane_layout(cfg.num_runs, cfg.num_runs, len(jax.devices()),
-                                    runner.lanes_per_group(cfg, jax.devices()))
+    _, groups = trainer.runner_layout(cfg, runner, jax.devices())
     outer = ["program"] + (["lane groups (one after the other)"] if groups > 1 else [])
 
     def walk(row):

@@ -23,9 +23,8 @@ def test_one_lane_a_group_where_vmapped_lanes_would_idle(env, estimator, want):
     cfg = Config.paper(env, estimator)
     runner = algorithms.make_runner(cfg, envs.make(env))
     assert runner.lanes_per_group(cfg, jax.devices()) == want
-    layout = trainer.lane_layout(cfg.num_runs, cfg.num_runs, 2,
-                                 runner.lanes_per_group(cfg, jax.devices()))
-    assert layout == ((30, 15) if want == 1 else (30, 1))
+    two = jax.devices()[:1] * 2                        # the layout on 2 devices of its kind
+    assert trainer.runner_layout(cfg, runner, two) == ((30, 15) if want == 1 else (30, 1))
 
 
 def test_the_runs_do_not_depend_on_the_group():
@@ -37,7 +36,7 @@ def test_the_runs_do_not_depend_on_the_group():
     keys = trainer.run_keys(0, cfg.num_seeds, cfg.num_repeats)
     devices = jax.devices()[:1]
     alone = train(cfg, 0, devices=devices)
-    assert trainer.lane_layout(4, 4, 1, runner.lanes_per_group(cfg, devices)) == (4, 4)
+    assert trainer.runner_layout(cfg, runner, devices) == (4, 4)
     vmapped, *_ = trainer.execute(cfg, keys, env, runner, devices=devices, group_lanes=4)
     for name in ("returns", "eval_returns", "grad_variance", "episode_length"):
         got = np.asarray(getattr(alone, name)).reshape(vmapped[name].shape)
