@@ -20,18 +20,21 @@ def lqr_cfg(estimator, q_source, **changes):
     return Config.a2c("lqr-1d", estimator, **base)
 
 
-@pytest.mark.parametrize("estimator, q_source, changes", [
-    ("sf", "rollout", {}),
-    ("mvd", "rollout", dict(branch_horizon=None)),
-    ("sf", "oracle", {}),
-    ("mvd", "oracle", {}),
+@pytest.mark.parametrize("estimator, q_source, changes, least", [
+    ("sf", "rollout", {}, 0.7),
+    ("mvd", "rollout", dict(branch_horizon=None), 0.9),
+    ("sf", "oracle", {}, 0.9),
+    ("mvd", "oracle", {}, 0.9),
 ])
-def test_first_update_points_along_the_exact_gradient(estimator, q_source, changes):
+def test_first_update_points_along_the_exact_gradient(estimator, q_source, changes, least):
     """With Q from returns or the exact Q, the epoch's first update direction (a batch of
     E T = 128 samples) is close to dJ/d(K, b) itself, which a time-blind learned critic at its
-    initialisation is not (issue 25)."""
-    res = train(lqr_cfg(estimator, q_source, **changes), jax.random.key(1))
-    assert np.mean(res.grad_cosine) > 0.9, res.grad_cosine
+    initialisation is not (issue 25): the mean cosine over 16 runs. SF's returns are the
+    noisiest signal: over 64 runs its cosine measured 0.89-0.90 on average with a standard
+    deviation of 0.20-0.26 (a mean of 16 runs: about 0.06), MVD's 0.98 (0.02), the oracle's
+    0.98 (0.03)."""
+    res = train(lqr_cfg(estimator, q_source, num_seeds=16, **changes), jax.random.key(1))
+    assert np.mean(res.grad_cosine) > least, res.grad_cosine
 
 
 def branch_values(cfg, env, t_env, key=0):

@@ -1,13 +1,15 @@
-"""a2c's rollout draws its steps' keys and its envs' resets ahead of the step loop
-(`A2C.rollout_draws`): the same batch, bit for bit, as a rollout that derives each step's keys
-and resets its envs inside the loop (the way it ran before, written out here), with episodes
-ending inside the rollout; and the benchmark's gymnax wrapper for rejax
-(`benchmarks/a2c_peer.py`: `DoneEnv`, `peer_config`)."""
+"""a2c's rollout draws every random number of its steps, and its envs' resets, ahead of the
+step loop in one batch (`A2C.rollout_draws`): the rollout is the step loop over those draws
+(written out here, with episodes ending inside the rollout); a step's draws have
+the structure one env's step reads (`A2C.step_draws`), and no two steps or envs share a number;
+and the benchmark's gymnax wrapper for rejax (`benchmarks/a2c_peer.py`: `DoneEnv`,
+`peer_config`)."""
 from __future__ import annotations
 
 import sys
 from pathlib import Path
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -22,33 +24,39 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def step_by_step(runner, cfg, nets, theta, eta, sigma, carry, key):
-    """The rollout with every key and reset drawn inside the loop, step by step."""
-    def one(c, t):
-        states, t_env, ep_ret, ended_sum, ended_count = c
-        k = jax.random.fold_in(key, t)
-        keys = jax.random.split(k, cfg.num_envs)
-        nxt, out = jax.vmap(lambda s, te, kk: runner.env_step(cfg, nets, theta, eta, sigma, s,
-                                                              te, kk))(states, t_env, keys)
+    """The rollout written out: step t of env e takes the (t, e) slice of the rollout's draws
+    and, at an episode's end, its fresh State."""
+    draws, fresh = runner.rollout_draws(cfg, key)
+    states, t_env, ep_ret, ended_sum, ended_count = carry
+    outs = []
+    for t in range(cfg.rollout_length):
+        step = jax.tree.map(lambda x: x[t], draws)
+        nxt, out = jax.vmap(lambda s, te, d: runner.drawn_step(cfg, nets, theta, eta, sigma, s,
+                                                               te, d))(states, t_env, step)
         end = jnp.maximum(out["done"], out["trunc"])
         ep_ret = ep_ret + out["reward"]
         ended_sum = ended_sum + jnp.sum(end * ep_ret)
         ended_count = ended_count + jnp.sum(end)
-        fresh = jax.vmap(runner.env.reset)(jax.random.split(jax.random.fold_in(k, 1),
-                                                            cfg.num_envs))
         states = jax.tree.map(lambda f, n: jnp.where(
-            jnp.reshape(end, end.shape + (1,) * (f.ndim - 1)) > 0, f, n), fresh, nxt)
-        return (states, jnp.where(end > 0, 0, t_env + 1), jnp.where(end > 0, 0.0, ep_ret),
-                ended_sum, ended_count), out
-    return jax.lax.scan(one, carry, jnp.arange(cfg.rollout_length))
+            jnp.reshape(end, end.shape + (1,) * (n.ndim - 1)) > 0, f[t], n), fresh, nxt)
+        t_env = jnp.where(end > 0, 0, t_env + 1)
+        ep_ret = jnp.where(end > 0, 0.0, ep_ret)
+        outs.append(out)
+    return (states, t_env, ep_ret, ended_sum, ended_count), jax.tree.map(
+        lambda *x: jnp.stack(x), *outs)
+
+
+def small(estimator, **changes):
+    # episodes of 3 steps in rollouts of 4: every env is reset inside each rollout
+    cfg = Config.a2c("pendulum", estimator, num_seeds=2, epochs=1, num_envs=3,
+                     rollout_length=4, episode_length=3, hidden=(4,), **changes)
+    env = envs.make(cfg.env)
+    return cfg, algorithms.make_runner(cfg, env)
 
 
 @pytest.mark.parametrize("estimator", ["sf", "mvd"])
-def test_keys_and_resets_drawn_ahead_give_the_same_rollout_bit_for_bit(estimator):
-    # episodes of 3 steps in rollouts of 4: every env is reset inside each rollout
-    cfg = Config.a2c("pendulum", estimator, num_seeds=2, epochs=1, num_envs=3,
-                     rollout_length=4, episode_length=3, hidden=(4,))
-    env = envs.make(cfg.env)
-    runner = algorithms.make_runner(cfg, env)
+def test_the_rollout_is_the_step_loop_over_its_draws_bit_for_bit(estimator):
+    cfg, runner = small(estimator)
     keys = jax.random.split(jax.random.key(0), 2)
     carry = runner.initial_carry(cfg, jnp.log(jnp.full(2, 0.5)), keys)
     nets = shared.nets(runner, cfg)
@@ -65,10 +73,43 @@ def test_keys_and_resets_drawn_ahead_give_the_same_rollout_bit_for_bit(estimator
     reference = batch(lambda *a: step_by_step(runner, *a))
     (_, _, _, _, ended), _ = reference
     assert np.all(np.asarray(ended) >= cfg.num_envs)   # resets happened
-    paths = jax.tree_util.tree_leaves_with_path(reference)
-    for (path, want), got in zip(paths, jax.tree.leaves(ahead)):
+    # the batch and the envs' states bit for bit; the running sums of returns to float32
+    # rounding (XLA orders the unrolled loop's additions differently)
+    exact = (reference[0][:3], reference[1]), (ahead[0][:3], ahead[1])
+    paths = jax.tree_util.tree_leaves_with_path(exact[0])
+    for (path, want), got in zip(paths, jax.tree.leaves(exact[1])):
         np.testing.assert_array_equal(np.asarray(got), np.asarray(want),
                                       err_msg=jax.tree_util.keystr(path))
+    np.testing.assert_allclose(ahead[0][3:], reference[0][3:], rtol=1e-6)
+
+
+@pytest.mark.parametrize("estimator, changes, names", [
+    ("sf", {}, {"eps"}),
+    ("mvd", {}, {"eps", "noise"}),
+    ("mvd", dict(sigma_schedule="learn"), {"eps", "noise", "std_noise"}),
+    ("mvd", dict(q_source="rollout", branch_horizon=2), {"eps", "noise", "k_branch"}),
+])
+def test_a_rollouts_draws_are_one_steps_draws_for_every_step_and_env(estimator, changes,
+                                                                    names):
+    cfg, runner = small(estimator, **changes)
+    draws, fresh = runner.rollout_draws(cfg, jax.random.key(3))
+    one = runner.step_draws(cfg, jax.random.key(4))
+    assert set(draws) == set(one) == names
+    lead = (cfg.rollout_length, cfg.num_envs)
+    chex.assert_trees_all_equal_shapes(jax.tree.map(lambda x: x[0, 0], draws), one)
+    chex.assert_tree_shape_prefix((draws, fresh), lead)
+    # no number is shared between steps or envs (a key used twice would repeat them)
+    eps = np.asarray(draws["eps"]).reshape(-1)
+    assert np.unique(eps).size == eps.size
+    obs = np.asarray(fresh.obs).reshape(-1, fresh.obs.shape[-1])
+    assert np.unique(obs, axis=0).shape[0] == obs.shape[0]
+    if "noise" in draws:  # MVD's coupled W = W', one (2, D) pair a step, distinct across steps
+        w = np.asarray(draws["noise"])
+        assert w.shape == lead + (2, 1)
+        np.testing.assert_array_equal(w[..., 0, :], w[..., 1, :])
+        assert np.unique(w[..., 0, :]).size == np.prod(lead)
+    other, _ = runner.rollout_draws(cfg, jax.random.key(5))
+    assert not np.any(np.asarray(other["eps"]) == np.asarray(draws["eps"]))
 
 
 def test_done_env_gives_rejax_the_old_five_values_done_at_the_time_limit():

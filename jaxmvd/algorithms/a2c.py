@@ -60,6 +60,7 @@ and `true_return` (`true_return_sigma`) the exact J of the epoch's starting poli
 """
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple, Optional
 
 import jax
@@ -156,6 +157,20 @@ def gae(delta, ends, gamma, lam):
         return a, a
     _, adv = jax.lax.scan(back, jnp.zeros_like(delta[0]), (delta, ends), reverse=True)
     return adv
+
+
+def next_values(cfg, value, v, batch):
+    """V(s'_t) of the rollout's steps, flat (T E,), where TD(0) reads them (k_t > 0); value:
+    obs (M, obs) -> (M,), v: V(s_t), flat. Where bootstrap_on_truncation is False, k_t = 0 at
+    every episode end, and elsewhere s'_t is s_{t+1} (the env was not reset): V(s'_t) is
+    V(s_{t+1}) from v, and only the rollout's last step needs a pass of the critic (at an end
+    the value returned is the next episode's first V, which k_t = 0 discards). Otherwise the
+    critic's pass over every s'_t (a time limit bootstraps from its terminal s')."""
+    t_len, n_env = batch["reward"].shape
+    if cfg.bootstrap_on_truncation:
+        return value(jnp.reshape(batch["next_obs"], (t_len * n_env, -1)))
+    v_last = value(batch["next_obs"][-1])                                 # V(s'_{T-1}), (E,)
+    return jnp.concatenate([jnp.reshape(v, (t_len, n_env))[1:], v_last[None]]).reshape(-1)
 
 
 class Envs(NamedTuple):
@@ -293,16 +308,35 @@ class A2C(shared.ParamsRunner):
         (_, ret, boot, obs, _, _), _ = jax.lax.scan(one, init, jnp.arange(1, h_max))
         return ret, boot, obs
 
-    def step_draws(self, key):
-        """The keys of one env's step: of the policy noise eps, of the estimator's noise
-        (MVD's W, W'; a learned sigma's M, N) and of the branches."""
+    def step_draws(self, cfg, key, lead=()):
+        """The random numbers of one env's step (lead ()), or of lead = (T, E) steps at once,
+        from one key: the policy noise eps (lead + (D,)), the estimator's noise (MVD's W, W';
+        a learned sigma's M, N: lead + (k, D), an estimator's `noise(key, shape)` drawn at
+        shape lead + (D,) with its own leading axes moved behind lead) and the branches' keys
+        (lead), each from its own key of split(key, 4). Drawn for a whole rollout at once, the
+        step loop holds no PRNG call (XLA's CPU backend runs each threefry call as a loop of
+        its own, and a loop per step costs more than the arithmetic it feeds)."""
+        e = est.get(cfg.estimator)
         k_act, k_mvd, k_std, k_branch = jax.random.split(key, 4)
-        return dict(k_act=k_act, k_mvd=k_mvd, k_std=k_std, k_branch=k_branch)
+        shape = tuple(lead) + (self.action_dim,)
+
+        def behind_lead(x):  # noise (k,) + lead + (D,) -> lead + (k, D)
+            return jnp.moveaxis(x, tuple(range(x.ndim - len(shape))),
+                                tuple(range(len(lead), x.ndim - 1)))
+        draws = dict(eps=est.normal_noise(k_act, shape))
+        if e.mean.noise:
+            draws["noise"] = jax.tree.map(behind_lead, e.mean.noise(k_mvd, shape))
+        if learns_sigma(cfg) and e.std.noise:
+            draws["std_noise"] = jax.tree.map(behind_lead, e.std.noise(k_std, shape))
+        if e.has_branches and horizon(cfg, self.length) > 1:
+            n = math.prod(lead)
+            draws["k_branch"] = jax.random.split(k_branch, n).reshape(lead) if lead else k_branch
+        return draws
 
     def env_step(self, cfg, nets, theta, eta, sigma, state, t_env, key):
         """One env's step from its key (`step_draws`, then `drawn_step`)."""
         return self.drawn_step(cfg, nets, theta, eta, sigma, state, t_env,
-                               self.step_draws(key))
+                               self.step_draws(cfg, key))
 
     def drawn_step(self, cfg, nets, theta, eta, sigma, state, t_env, draws):
         """One env's step: a_t ~ pi(s_t) and the estimator's branch actions, all from s_t (with
@@ -312,10 +346,7 @@ class A2C(shared.ParamsRunner):
         oracle = cfg.q_source == "oracle"
         shape = (self.action_dim,)
         mu = actor.apply(theta, state.obs)
-        eps = est.normal_noise(draws["k_act"], shape)
-        noise = e.mean.noise(draws["k_mvd"], shape) if e.mean.noise else None
-        std_noise = (e.std.noise(draws["k_std"], shape) if (learns_sigma(cfg) and e.std.noise)
-                     else None)
+        eps, noise, std_noise = draws["eps"], draws.get("noise"), draws.get("std_noise")
         a, actions, _ = e.step_actions(mu, sigma, eps, noise, std_noise)
         nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions[:1] if oracle
                                                          else actions)
@@ -332,28 +363,24 @@ class A2C(shared.ParamsRunner):
         elif actions.shape[0] > 1:  # the branches' first steps, then H - 1 more each
             first = jax.tree.map(lambda x: x[1:], nxt)
             out["branch_ret"], out["branch_disc"], out["branch_obs"] = self.branch_rollout(
-                cfg, actor, theta, sigma, first, t_env, draws["k_branch"])
+                cfg, actor, theta, sigma, first, t_env, draws.get("k_branch"))
         if e.pathwise and not oracle:
             value = shared.value_fn(critic, eta)
             out["dq_da"] = jax.grad(shared.q_fn(self, cfg, value, state, t_env))(a)
         return jax.tree.map(lambda x: x[0], nxt), out
 
     def rollout_draws(self, cfg, key):
-        """Every random number of a rollout's T steps, drawn before its loop: per step t and env
-        the `step_draws` of key fold_in(fold_in(key, t)'s split, env) and the fresh State of the
-        env's reset (from the split of fold_in(fold_in(key, t), 1)), leaves (T, E, ...). The
-        same bits as drawing them step by step (threefry is a function of its key alone); drawn
-        in one batch, they take the step loop's PRNG calls out of it (XLA's CPU backend runs
-        each threefry call as a loop of its own): what stays in the loop is the noise drawn from
-        these keys (drawn ahead too, the steps' arithmetic fuses differently and the results
-        change in the last bits) and the env's own."""
-        def one(t):
-            k = jax.random.fold_in(key, t)
-            draws = jax.vmap(self.step_draws)(jax.random.split(k, cfg.num_envs))
-            fresh = jax.vmap(self.env.reset)(jax.random.split(jax.random.fold_in(k, 1),
-                                                              cfg.num_envs))
-            return draws, fresh
-        return jax.vmap(one)(jnp.arange(cfg.rollout_length))
+        """Every random number of a rollout's T steps, drawn before its loop, leaves (T, E, ...):
+        the `step_draws` of all T x E steps at once from one key of split(key), and the fresh
+        State of each step's and env's reset from the other's split into T x E keys. (Earlier
+        code gave each step its own keys, fold_in(key, t) split per env and again per draw: the
+        same distribution, other numbers, and 24 threefry loops an update against 15:
+        benchmarks/results/HISTORY.md.)"""
+        k_steps, k_resets = jax.random.split(key)
+        lead = (cfg.rollout_length, cfg.num_envs)
+        fresh = jax.vmap(self.env.reset)(jax.random.split(k_resets, math.prod(lead)))
+        return (self.step_draws(cfg, k_steps, lead),
+                jax.tree.map(lambda x: x.reshape(lead + x.shape[1:]), fresh))
 
     def rollout(self, cfg, nets, theta, eta, sigma, carry, key):
         """T steps of the E envs; an env that ends its episode is reset at once."""
@@ -389,7 +416,7 @@ class A2C(shared.ParamsRunner):
 
         # TD errors and GAE(lambda) with the critic before the update.
         v, v_vjp = jax.vjp(lambda p: values(p, obs), eta)                  # V(s_t), (N,)
-        v_next = values(eta, flat(batch["next_obs"]))
+        v_next = next_values(cfg, lambda o: values(eta, o), v, batch)      # V(s'_t), (N,)
         keep = (1.0 - batch["done"]) * jnp.where(cfg.bootstrap_on_truncation, 1.0,
                                                  1.0 - batch["trunc"])
         delta = batch["reward"] + cfg.gamma * keep * v_next.reshape(t_len, n_env) \
@@ -506,6 +533,6 @@ class A2C(shared.ParamsRunner):
         return Carry(params, envs), out
 
 
-__all__ = ["A2C", "Carry", "Envs", "gae", "updates_per_epoch", "branch_actions_per_step",
+__all__ = ["A2C", "Carry", "Envs", "gae", "next_values", "updates_per_epoch", "branch_actions_per_step",
            "horizon", "env_steps_per_update", "env_steps_per_epoch", "epochs_for_budget",
            "oracle_values"]
