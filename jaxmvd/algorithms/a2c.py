@@ -313,9 +313,10 @@ class A2C(shared.ParamsRunner):
         from one key: the policy noise eps (lead + (D,)), the estimator's noise (MVD's W, W';
         a learned sigma's M, N: lead + (k, D), an estimator's `noise(key, shape)` drawn at
         shape lead + (D,) with its own leading axes moved behind lead) and the branches' keys
-        (lead), each from its own key of split(key, 4). Drawn for a whole rollout at once, the
-        step loop holds no PRNG call (XLA's CPU backend runs each threefry call as a loop of
-        its own, and a loop per step costs more than the arithmetic it feeds)."""
+        (lead), each from its own key of split(key, 4). Drawn for a whole rollout at once, none
+        of the agent's PRNG calls is left in the step loop (XLA's CPU backend runs each threefry
+        call as a loop of its own, and a loop per step costs more than the arithmetic it feeds;
+        what an env draws in its own step or reset stays its own)."""
         e = est.get(cfg.estimator)
         k_act, k_mvd, k_std, k_branch = jax.random.split(key, 4)
         shape = tuple(lead) + (self.action_dim,)
@@ -533,6 +534,6 @@ class A2C(shared.ParamsRunner):
         return Carry(params, envs), out
 
 
-__all__ = ["A2C", "Carry", "Envs", "gae", "next_values", "updates_per_epoch", "branch_actions_per_step",
-           "horizon", "env_steps_per_update", "env_steps_per_epoch", "epochs_for_budget",
+__all__ = ["A2C", "Carry", "Envs", "gae", "next_values", "updates_per_epoch",
+           "branch_actions_per_step", "horizon", "env_steps_per_update", "env_steps_per_epoch", "epochs_for_budget",
            "oracle_values"]
