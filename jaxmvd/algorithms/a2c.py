@@ -535,5 +535,5 @@ class A2C(shared.ParamsRunner):
 
 
 __all__ = ["A2C", "Carry", "Envs", "gae", "next_values", "updates_per_epoch",
-           "branch_actions_per_step", "horizon", "env_steps_per_update", "env_steps_per_epoch", "epochs_for_budget",
-           "oracle_values"]
+           "branch_actions_per_step", "horizon", "env_steps_per_update", "env_steps_per_epoch",
+           "epochs_for_budget", "oracle_values"]
