@@ -1,8 +1,9 @@
 """Batched advantage actor-critic (A2C) with the actor's gradient estimator as a slot.
 
 `Config(algorithm="a2c")`; the paper's one-sample online actor-critic stays `algorithm="ac"`
-(`jaxmvd.algorithms.fast_ac`, `jaxmvd.algorithms.general_ac`). Per run, `num_envs` (E) envs run side by side, each reset
-on its own when it terminates or reaches the episode length L; every update:
+(`jaxmvd.algorithms.fast_ac`, `jaxmvd.algorithms.general_ac`). Per run, `num_envs` (E) envs
+run side by side, each reset on its own when it terminates or reaches the episode length L;
+every update:
 
     rollout: for t < T (rollout_length): a_t = mu(s_t) + sigma eps_t, one vmapped env.step of
       a_t and of the estimator's branch actions from the same s_t (for MVD, 2D of them: action
