@@ -70,10 +70,10 @@ def label(comps, body: str, cond: str, depth: int) -> str:
         return "epoch"
     if nested:
         return "training block (8 steps)"
+    if trips == 5:  # (not every one keeps its op_name metadata after optimisation; a block's
+        return "PRNG (threefry, rolled)"  # draws are in it where FastAC.draws_ahead is False)
     if depth == 3:
         return "training step"
-    if trips == 5:  # (not every one keeps its op_name metadata after optimisation)
-        return "PRNG (threefry, rolled)"
     return "evaluation episode, per step"  # the epoch's one other loop (length trips at most)
 
 
@@ -167,8 +167,11 @@ def main(argv=None) -> None:
         elif c["label"].startswith("training block"):
             per["training blocks (flush, loop)"] += blocks * own
             for s in c["children"]:
-                per["training steps"] += blocks * jaxmvd.algorithms.fast_ac.BLOCK * (
-                    sum(s["counts"].values()) + s.get("cond_thunks", 0))
+                inner = sum(s["counts"].values()) + s.get("cond_thunks", 0)
+                if s["label"].startswith("PRNG"):
+                    per["PRNG (threefry loops)"] += blocks * (s["trips"] or 5) * inner
+                else:
+                    per["training steps"] += blocks * jaxmvd.algorithms.fast_ac.BLOCK * inner
         else:
             per[c["label"]] += own
     total = sum(per.values())

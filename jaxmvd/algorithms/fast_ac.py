@@ -107,8 +107,12 @@ class FastAC(Runner):
         and every GPU) the executor's groups. Measured: `benchmarks/lane_groups.py`."""
         if not all(d.platform == "cpu" for d in devices):
             return None
-        base = getattr(self.env, "unwrapped", self.env)
-        return 1 if getattr(base, "terminates_early", True) else None
+        return 1 if self.terminates_early() else None
+
+    def terminates_early(self) -> bool:
+        """Whether the env's episodes can end before the episode length (the env's
+        `terminates_early`; an env that does not say is taken to)."""
+        return bool(getattr(getattr(self.env, "unwrapped", self.env), "terminates_early", True))
 
     def rbf(self, cfg):
         return RBF(self.low, self.high, cfg.rbf_per_dim, cfg.rbf_width, lane=LANE)
@@ -151,7 +155,7 @@ class FastAC(Runner):
         The new sigma acts from the next step on.
         """
         w, state, g, mu, v, sigma, alive, ret, steps = carry
-        t, slot, eps, noise, std_noise = xs     # the step's random numbers, drawn up front
+        t, slot, eps, noise, std_noise = xs     # the step's random numbers (`step_draws`)
         alive = alive * (t < self.length)       # steps that pad the last block do nothing
         e, learn = est.get(cfg.estimator), learns_sigma(cfg)
         phi_norm = rbf.norm(g)                  # grad_theta g(s_t) = grad_eta V(s_t) = phi(s_t)
@@ -219,35 +223,55 @@ class FastAC(Runner):
         alive = alive * (1.0 - nxt.done)        # a terminated episode stops learning
         return StepCarry(w, nxt, g_next[0], mu, v, sigma, alive, ret, steps), None
 
-    def episode(self, cfg, rbf, sigma, theta, eta, state, key):
-        """for t in episode length: the steps, in blocks of BLOCK whose updates are buffered.
-
-        Step t's key is fold_in(key, t), split into the action's and the mean MVD's keys; a
-        learned sigma's MVD draws (M, N) from fold_in(step key, 2), the next stream after them.
-        Returns theta, eta, sigma (changed only when learned), the episode's return, its last
-        State and its steps."""
-        blocks = -(-self.length // BLOCK)
-        t = jnp.arange(blocks * BLOCK)
+    def step_draws(self, cfg, key, t):
+        """The random numbers of the steps t (an int array), leaves t.shape + ...: (t, t's slot in
+        its block, eps, the mean MVD's noise, a learned sigma's). Step t's key is fold_in(key, t),
+        split into the action's and the mean MVD's keys; a learned sigma's MVD draws (M, N) from
+        fold_in(step key, 2), the next stream after them. A step's numbers depend on its t
+        alone, so drawing them up front or block by block gives the same numbers."""
         k_step = jax.vmap(lambda i: jax.random.fold_in(key, i))(t)
         k_act, k_mvd = jnp.moveaxis(jax.vmap(jax.random.split)(k_step), 1, 0)
         eps = jax.vmap(est.normal_noise)(k_act)
-        e = est.get(cfg.estimator)            # its own draws: the mean's from k_mvd, a learned
-        mean_noise = std_noise = None           # sigma's from fold_in(step key, 2)
+        e = est.get(cfg.estimator)
+        mean_noise = std_noise = None
         if e.mean.noise:
             mean_noise = jax.vmap(lambda k: e.mean.noise(k, ()))(k_mvd)
         if learns_sigma(cfg) and e.std.noise:
             std_noise = jax.vmap(lambda k: e.std.noise(jax.random.fold_in(k, 2), ()))(k_step)
-        xs = jax.tree.map(lambda x: x.reshape((blocks, BLOCK) + x.shape[1:]),
-                          (t, t % BLOCK, eps, mean_noise, std_noise))
+        return t, t % BLOCK, eps, mean_noise, std_noise
+
+    def draws_ahead(self) -> bool:
+        """Whether an episode draws all its steps' numbers before its loop (`step_draws` over
+        the whole length, one batch) rather than each block's at the block's start. Up front
+        where every episode runs its whole length (Pendulum: one batch of 200 costs less than
+        25 of 8); block by block where episodes can end early (`terminates_early`), so that
+        the steps after an episode's end draw nothing (MountainCar's loop has 1000 steps, its
+        episodes end at the goal). The same numbers either way (`tests/test_fast_draws.py`);
+        measured: benchmarks/results/HISTORY.md."""
+        return not self.terminates_early()
+
+    def episode(self, cfg, rbf, sigma, theta, eta, state, key):
+        """for t in episode length: the steps, in blocks of BLOCK whose updates are buffered,
+        with the random numbers of `step_draws` (drawn up front or per block: `draws_ahead`).
+        Returns theta, eta, sigma (changed only when learned), the episode's return, its last
+        State and its steps."""
+        blocks = -(-self.length // BLOCK)
+        if self.draws_ahead():
+            xs = jax.tree.map(lambda x: x.reshape((blocks, BLOCK) + x.shape[1:]),
+                              self.step_draws(cfg, key, jnp.arange(blocks * BLOCK)))
+
+        def block_draws(b):
+            if self.draws_ahead():
+                return jax.tree.map(lambda x: jax.lax.dynamic_index_in_dim(x, b,
+                                                                           keepdims=False), xs)
+            return self.step_draws(cfg, key, b * BLOCK + jnp.arange(BLOCK))
 
         def block(c: BlockCarry) -> BlockCarry:
             w = BufferedWeights.start((c.theta, c.eta), rbf, BLOCK)
-            block_xs = jax.tree.map(lambda x: jax.lax.dynamic_index_in_dim(x, c.b,
-                                                                           keepdims=False), xs)
             s, _ = jax.lax.scan(lambda sc, x: self.step(cfg, rbf, sigma, sc, x),
                                 StepCarry(w, c.state, c.g, c.mu, c.v, c.sigma, c.alive, c.ret,
                                           c.steps),
-                                block_xs)
+                                block_draws(c.b))
             theta, eta = s.w.flush(rbf)
             return BlockCarry(c.b + 1, theta, eta, s.state, s.g, s.mu, s.v, s.sigma, s.alive,
                               s.ret, s.steps)
