@@ -54,7 +54,7 @@ def test_a_blocks_draws_are_those_of_its_steps_drawn_up_front(estimator, extra):
                 continue
             np.testing.assert_array_equal(np.asarray(x)[b * BLOCK:(b + 1) * BLOCK],
                                           np.asarray(y), err_msg=f"leaf {i}, block {b}")
-    assert ahead[3] is not None if estimator == "mvd" else ahead[3] is None
+    assert (ahead[3] is not None) is (estimator == "mvd")
     assert (ahead[4] is not None) is (estimator == "mvd")
 
 

@@ -314,10 +314,12 @@ class A2C(shared.ParamsRunner):
         from one key: the policy noise eps (lead + (D,)), the estimator's noise (MVD's W, W';
         a learned sigma's M, N: lead + (k, D), an estimator's `noise(key, shape)` drawn at
         shape lead + (D,) with its own leading axes moved behind lead) and the branches' keys
-        (lead), each from its own key of split(key, 4). Drawn for a whole rollout at once, none
-        of the agent's PRNG calls is left in the step loop (XLA's CPU backend runs each threefry
-        call as a loop of its own, and a loop per step costs more than the arithmetic it feeds;
-        what an env draws in its own step or reset stays its own)."""
+        (lead), each from its own key of split(key, 4). Drawn for a whole rollout at once, no
+        draw of the executed step or of a branch's first step is left in the step loop (XLA's
+        CPU backend runs each threefry call as a loop of its own, and a loop per step costs more
+        than the arithmetic it feeds); what stays in it is the env's own draws in its step or
+        reset, and under q_source "rollout" a branch's later steps' noise, from its k_branch
+        (`branch_rollout`)."""
         e = est.get(cfg.estimator)
         k_act, k_mvd, k_std, k_branch = jax.random.split(key, 4)
         shape = tuple(lead) + (self.action_dim,)

@@ -259,12 +259,11 @@ class FastAC(Runner):
         if self.draws_ahead():
             xs = jax.tree.map(lambda x: x.reshape((blocks, BLOCK) + x.shape[1:]),
                               self.step_draws(cfg, key, jnp.arange(blocks * BLOCK)))
-
-        def block_draws(b):
-            if self.draws_ahead():
-                return jax.tree.map(lambda x: jax.lax.dynamic_index_in_dim(x, b,
-                                                                           keepdims=False), xs)
-            return self.step_draws(cfg, key, b * BLOCK + jnp.arange(BLOCK))
+            block_draws = lambda b: jax.tree.map(  # noqa: E731
+                lambda x: jax.lax.dynamic_index_in_dim(x, b, keepdims=False), xs)
+        else:
+            block_draws = lambda b: self.step_draws(  # noqa: E731
+                cfg, key, b * BLOCK + jnp.arange(BLOCK))
 
         def block(c: BlockCarry) -> BlockCarry:
             w = BufferedWeights.start((c.theta, c.eta), rbf, BLOCK)
