@@ -67,7 +67,7 @@ from typing import Any, NamedTuple, Optional
 import jax
 import jax.numpy as jnp
 
-from jaxmvd import diagnostics
+from jaxmvd import diagnostics, parametrisations
 from jaxmvd import estimators as est
 from jaxmvd.algorithms import shared
 from jaxmvd.algorithms.base import MemoryPart
@@ -237,12 +237,15 @@ class A2C(shared.ParamsRunner):
     @classmethod
     def memory_per_run(cls, cfg, env) -> list:
         """The weights, the rollout batch (per sample: s, s', a, r, done, trunc, the estimator's
-        noise, and per branch its return, discount and last observation), the E envs' states
+        noise, per branch its return, discount and last observation, and the actor's mu and
+        residuals where it keeps its forward pass), the E envs' states
         (and their T resets, drawn ahead of the rollout) and the probe's draws at them (D + 2
         obs + 2 floats each)."""
         obs, d = shared.dims(env)
         k = branch_actions_per_step(cfg, d)
         sample = 2 * obs + 4 * d + 3 + k * (2 + obs)
+        res = parametrisations.residual_size(cfg.policy, cfg, obs)
+        sample += res + d if res else 0   # the actor's forward pass, kept for the update
         e, t, g = cfg.num_envs, cfg.rollout_length, cfg.grad_variance_samples
         return super().memory_per_run(cfg, env) + [
             MemoryPart(f"the rollout batches of num_envs={e} x rollout_length={t} x {sample} "
@@ -349,13 +352,18 @@ class A2C(shared.ParamsRunner):
         e = est.get(cfg.estimator)
         oracle = cfg.q_source == "oracle"
         shape = (self.action_dim,)
-        mu = actor.apply(theta, state.obs)
+        if actor.forward is None:
+            mu, residuals = actor.apply(theta, state.obs), None
+        else:  # kept for the update's pullback (`update`): no second forward pass there
+            mu, residuals = actor.forward(theta, state.obs)
         eps, noise, std_noise = draws["eps"], draws.get("noise"), draws.get("std_noise")
         a, actions, _ = e.step_actions(mu, sigma, eps, noise, std_noise)
         nxt = jax.vmap(self.env.step, in_axes=(None, 0))(state, actions[:1] if oracle
                                                          else actions)
         out = dict(obs=state.obs, a=a, reward=nxt.reward[0], done=nxt.done[0],
                    next_obs=nxt.obs[0], trunc=(t_env >= self.length - 1).astype(jnp.float32))
+        if residuals is not None:
+            out["mu"], out["actor_residuals"] = mu, residuals
         if noise is not None:
             out["noise"] = noise
         if std_noise is not None:
@@ -441,7 +449,14 @@ class A2C(shared.ParamsRunner):
         n_mean = 2 * self.action_dim if e.has_branches else 0
 
         # Actor: the estimator's per-sample signal, its batch mean pulled back through mu.
-        mu, mu_vjp = jax.vjp(lambda p: jax.vmap(actor.apply, in_axes=(None, 0))(p, obs), theta)
+        # mu(s_t) and its pullback: from the rollout's forward pass where the actor keeps one
+        # (`Parametrisation.forward`), else jax.vjp of apply over the batch (the same derivative)
+        if "actor_residuals" in batch:
+            mu, residuals = flat(batch["mu"]), jax.tree.map(flat, batch["actor_residuals"])
+            mu_vjp = lambda g: (actor.pullback(theta, obs, residuals, g),)  # noqa: E731
+        else:
+            mu, mu_vjp = jax.vjp(lambda p: jax.vmap(actor.apply, in_axes=(None, 0))(p, obs),
+                                 theta)
         a = flat(batch["a"])
         q_a, baseline = target, v             # critic: G_t (GAE(lambda)) and V(s_t)
         dq_da = flat(batch["dq_da"]) if "dq_da" in batch else None

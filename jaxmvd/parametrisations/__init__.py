@@ -93,5 +93,12 @@ def num_params(name: str, cfg, obs_dim: int, out_dim: int) -> int:
     return _module(name).num_params(cfg, obs_dim, out_dim)
 
 
+def residual_size(name: str, cfg, obs_dim: int) -> int:
+    """The floats one observation's residuals hold where `name` gives a `(forward, pullback)`
+    pair (`jaxmvd.parametrisations.base`), else 0."""
+    size = getattr(_module(name), "residual_size", None)
+    return 0 if size is None else int(size(cfg, obs_dim))
+
+
 __all__ = ["REGISTRY", "ACTIVATIONS", "MAX_RBF_FEATURES", "Parametrisation", "names", "make",
-           "check", "check_fields", "num_params"]
+           "check", "check_fields", "num_params", "residual_size"]
