@@ -9,7 +9,8 @@ branching:
 
 - gymnax: the step is the library's `step_env` (its `step` resets at the end of an episode).
   `pipeline_state` is (gymnax's env state, a key); a step splits the key as gymnax's own `step`
-  does, k_step, k_next = split(key), calls step_env(k_step, ...) and carries k_next. done is
+  does, k_step, k_next = split(key), calls step_env(k_step, ...) and carries k_next (an env
+  whose step_env does not read its key, such as Pendulum-v1, carries the key unsplit). done is
   gymnax's `terminated` (the time limit is the trainer's episode length, max_episode_steps =
   params.max_steps_in_episode). Needs gymnax >= 1.1 (whose step_env reports termination only):
   `pip install 'jaxmvd[envs]'`. Environments whose transitions are differentiable are made
@@ -202,10 +203,25 @@ class GymnaxEnv(_Adapter):
         return State(pipeline_state=_strong((env_state, k_next)),
                      obs=jnp.asarray(obs, jnp.float32), reward=zero, done=zero)
 
+    @functools.cached_property
+    def step_uses_key(self) -> bool:
+        """Whether gymnax's step_env reads its key (most continuous-control envs do not): its
+        jaxpr, traced once, has an equation or output that takes the key."""
+        key = jax.random.PRNGKey(0)
+        _, env_state = jax.eval_shape(self.env.reset_env, key, self.params)
+        action = jax.ShapeDtypeStruct(self.action_shape, jnp.float32)
+        jaxpr = jax.make_jaxpr(lambda k, s, a: self.env.step_env(k, s, a, self.params))(
+            key, env_state, action).jaxpr
+        k = jaxpr.invars[0]
+        return any(v is k for eqn in jaxpr.eqns for v in eqn.invars) or \
+            any(v is k for v in jaxpr.outvars)
+
     def step(self, state: State, action: jax.Array) -> State:
-        """gymnax's step_env (never a reset), with the key gymnax's step would use."""
+        """gymnax's step_env (never a reset), with the key gymnax's step would use; where
+        step_env does not read it (`step_uses_key`), the key is carried as it is (the same
+        transitions, and no split per step)."""
         env_state, key = state.pipeline_state
-        k_step, k_next = jax.random.split(key)
+        k_step, k_next = jax.random.split(key) if self.step_uses_key else (key, key)
         action = jnp.reshape(jnp.asarray(action, jnp.float32), self.action_shape)
         obs, env_state, reward, terminated, _ = self.env.step_env(k_step, env_state, action,
                                                                   self.params)

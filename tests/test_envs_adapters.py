@@ -79,6 +79,28 @@ def test_gymnax_step_is_gymnax_step_without_its_reset(ident):
         assert not np.array_equal(out["own_obs"][limit - 1], out["obs"][limit - 1])
 
 
+@pytest.mark.parametrize("ident, reads_key", [("Pendulum-v1", False),
+                                              ("MountainCarContinuous-v0", False),
+                                              ("PointRobot-misc", True)])
+def test_gymnax_step_splits_its_key_where_step_env_reads_it(ident, reads_key):
+    pytest.importorskip("gymnax")
+    env = envs.make(f"gymnax:{ident}")
+    assert env.step_uses_key is reads_key
+    state = env.reset(jax.random.key(0))
+    key = state.pipeline_state[1]
+    a = jnp.full(env.action_shape, 0.3, jnp.float32)
+    nxt = jax.jit(env.step)(state, a)
+    k_step, k_next = jax.random.split(key) if reads_key else (key, key)
+    np.testing.assert_array_equal(jax.random.key_data(nxt.pipeline_state[1]),
+                                  jax.random.key_data(k_next))
+    obs, *_ = env.env.step_env(k_step, state.pipeline_state[0], a, env.params)
+    np.testing.assert_array_equal(nxt.obs, obs)
+    if not reads_key:  # another key: the same step (PointRobot reads it at its goal only)
+        other = env.env.step_env(jax.random.PRNGKey(7), state.pipeline_state[0], a, env.params)
+        assert tree_equal(other[:4], (obs,) + tuple(env.env.step_env(
+            k_step, state.pipeline_state[0], a, env.params)[1:4]))
+
+
 def test_gymnax_bounds_sizes_and_limits():
     gymnax = pytest.importorskip("gymnax")
     reacher = envs.make("gymnax:Reacher-misc")
