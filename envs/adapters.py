@@ -11,7 +11,8 @@ branching:
   `pipeline_state` is (gymnax's env state, a key); a step splits the key as gymnax's own `step`
   does, k_step, k_next = split(key), calls step_env(k_step, ...) and carries k_next (an env
   whose step_env does not read its key, such as Pendulum-v1, carries the key unsplit). done is
-  gymnax's `terminated` (the time limit is the trainer's episode length, max_episode_steps =
+  gymnax's `terminated` (`terminates_early`: whether step_env can report it at all; the time
+  limit is the trainer's episode length, max_episode_steps =
   params.max_steps_in_episode). Needs gymnax >= 1.1 (whose step_env reports termination only):
   `pip install 'jaxmvd[envs]'`. Environments whose transitions are differentiable are made
   with gymnax's `with_transition_gradients()` (the pathwise estimator needs dQ/da).
@@ -33,6 +34,7 @@ from typing import Optional
 
 import jax
 import jax.numpy as jnp
+from jax.extend import core as jax_core
 import numpy as np
 
 from envs._base import Env, State
@@ -204,17 +206,34 @@ class GymnaxEnv(_Adapter):
                      obs=jnp.asarray(obs, jnp.float32), reward=zero, done=zero)
 
     @functools.cached_property
-    def step_uses_key(self) -> bool:
-        """Whether gymnax's step_env reads its key (most continuous-control envs do not): its
-        jaxpr, traced once, has an equation or output that takes the key."""
+    def _step_facts(self) -> tuple:
+        """(whether gymnax's step_env reads its key, whether it can report a termination),
+        read off its jaxpr, traced once: an equation or output that takes the key; a
+        `terminated` output other than the constant False."""
         key = jax.random.PRNGKey(0)
         _, env_state = jax.eval_shape(self.env.reset_env, key, self.params)
         action = jax.ShapeDtypeStruct(self.action_shape, jnp.float32)
-        jaxpr = jax.make_jaxpr(lambda k, s, a: self.env.step_env(k, s, a, self.params))(
-            key, env_state, action).jaxpr
+        step = lambda k, s, a: self.env.step_env(k, s, a, self.params)  # noqa: E731
+        jaxpr = jax.make_jaxpr(step)(key, env_state, action).jaxpr
         k = jaxpr.invars[0]
-        return any(v is k for eqn in jaxpr.eqns for v in eqn.invars) or \
+        uses_key = any(v is k for eqn in jaxpr.eqns for v in eqn.invars) or \
             any(v is k for v in jaxpr.outvars)
+        outs = jax.tree.unflatten(jax.tree.structure(jax.eval_shape(
+            step, key, env_state, action)), jaxpr.outvars)
+        terminated = outs[3]
+        never = isinstance(terminated, jax_core.Literal) and not bool(terminated.val)
+        return uses_key, not never
+
+    @property
+    def step_uses_key(self) -> bool:
+        """Whether gymnax's step_env reads its key (most continuous-control envs do not)."""
+        return self._step_facts[0]
+
+    @property
+    def terminates_early(self) -> bool:
+        """Whether an episode can end before the time limit: gymnax's step_env can report
+        `terminated` (Pendulum-v1's is the constant False)."""
+        return self._step_facts[1]
 
     def step(self, state: State, action: jax.Array) -> State:
         """gymnax's step_env (never a reset), with the key gymnax's step would use; where

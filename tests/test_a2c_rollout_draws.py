@@ -27,6 +27,9 @@ def step_by_step(runner, cfg, nets, theta, eta, sigma, carry, key):
     """The rollout written out: step t of env e takes the (t, e) slice of the rollout's draws
     and, at an episode's end, its fresh State."""
     draws, fresh = runner.rollout_draws(cfg, key)
+    if not runner.resets_per_step(cfg):   # one fresh State per env, for every step
+        fresh = jax.tree.map(lambda x: jnp.broadcast_to(x, (cfg.rollout_length,) + x.shape),
+                             fresh)
     states, t_env, ep_ret, ended_sum, ended_count = carry
     outs = []
     for t in range(cfg.rollout_length):
@@ -46,17 +49,20 @@ def step_by_step(runner, cfg, nets, theta, eta, sigma, carry, key):
         lambda *x: jnp.stack(x), *outs)
 
 
-def small(estimator, **changes):
+def small(estimator, episode_length=3, env="pendulum", **changes):
     # episodes of 3 steps in rollouts of 4: every env is reset inside each rollout
-    cfg = Config.a2c("pendulum", estimator, num_seeds=2, epochs=1, num_envs=3,
-                     rollout_length=4, episode_length=3, hidden=(4,), **changes)
-    env = envs.make(cfg.env)
-    return cfg, algorithms.make_runner(cfg, env)
+    cfg = Config.a2c(env, estimator, num_seeds=2, epochs=1, num_envs=3,
+                     rollout_length=4, episode_length=episode_length, hidden=(4,), **changes)
+    return cfg, algorithms.make_runner(cfg, envs.make(cfg.env))
 
 
-@pytest.mark.parametrize("estimator", ["sf", "mvd"])
-def test_the_rollout_is_the_step_loop_over_its_draws_bit_for_bit(estimator):
-    cfg, runner = small(estimator)
+@pytest.mark.parametrize("estimator, episode_length", [("sf", 3), ("mvd", 3), ("sf", 4),
+                                                       ("mvd", 4)])
+def test_the_rollout_is_the_step_loop_over_its_draws_bit_for_bit(estimator, episode_length):
+    # episodes of 3 steps: T x E fresh States; of 4 (Pendulum never terminates early): each
+    # env ends one episode in each rollout of 4 steps, from one fresh State per env
+    cfg, runner = small(estimator, episode_length)
+    assert runner.resets_per_step(cfg) is (episode_length == 3)
     keys = jax.random.split(jax.random.key(0), 2)
     carry = runner.initial_carry(cfg, jnp.log(jnp.full(2, 0.5)), keys)
     nets = shared.nets(runner, cfg)
@@ -110,6 +116,23 @@ def test_a_rollouts_draws_are_one_steps_draws_for_every_step_and_env(estimator, 
         assert np.unique(w[..., 0, :]).size == np.prod(lead)
     other, _ = runner.rollout_draws(cfg, jax.random.key(5))
     assert not np.any(np.asarray(other["eps"]) == np.asarray(draws["eps"]))
+
+
+@pytest.mark.parametrize("env, episode_length, per_step", [
+    ("pendulum", 4, False), ("pendulum", 200, False), ("pendulum", 3, True),
+    ("mountaincar", 4, True), ("gymnax:Pendulum-v1", 200, False),
+    ("gymnax:MountainCarContinuous-v0", 200, True)])
+def test_one_fresh_state_per_env_where_an_env_ends_at_most_once_a_rollout(env, episode_length,
+                                                                          per_step):
+    if env.startswith("gymnax:"):
+        pytest.importorskip("gymnax")
+    cfg, runner = small("sf", episode_length, env)
+    assert runner.resets_per_step(cfg) is per_step
+    _, fresh = runner.rollout_draws(cfg, jax.random.key(3))
+    lead = (cfg.rollout_length, cfg.num_envs) if per_step else (cfg.num_envs,)
+    chex.assert_tree_shape_prefix(fresh, lead)
+    obs = np.asarray(fresh.obs).reshape(-1, fresh.obs.shape[-1])
+    assert np.unique(obs, axis=0).shape[0] == obs.shape[0]   # a reset key per State
 
 
 def test_done_env_gives_rejax_the_old_five_values_done_at_the_time_limit():

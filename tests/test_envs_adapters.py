@@ -79,13 +79,14 @@ def test_gymnax_step_is_gymnax_step_without_its_reset(ident):
         assert not np.array_equal(out["own_obs"][limit - 1], out["obs"][limit - 1])
 
 
-@pytest.mark.parametrize("ident, reads_key", [("Pendulum-v1", False),
-                                              ("MountainCarContinuous-v0", False),
-                                              ("PointRobot-misc", True)])
-def test_gymnax_step_splits_its_key_where_step_env_reads_it(ident, reads_key):
+@pytest.mark.parametrize("ident, reads_key, terminates", [
+    ("Pendulum-v1", False, False), ("MountainCarContinuous-v0", False, True),
+    ("PointRobot-misc", True, False)])
+def test_gymnax_step_splits_its_key_where_step_env_reads_it(ident, reads_key, terminates):
     pytest.importorskip("gymnax")
     env = envs.make(f"gymnax:{ident}")
     assert env.step_uses_key is reads_key
+    assert env.terminates_early is terminates   # step_env can report `terminated` at all
     state = env.reset(jax.random.key(0))
     key = state.pipeline_state[1]
     a = jnp.full(env.action_shape, 0.3, jnp.float32)

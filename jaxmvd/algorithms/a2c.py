@@ -250,7 +250,7 @@ class A2C(shared.ParamsRunner):
         return super().memory_per_run(cfg, env) + [
             MemoryPart(f"the rollout batches of num_envs={e} x rollout_length={t} x {sample} "
                        "floats", 4 * e * t * sample, ("num_envs", "rollout_length")),
-            MemoryPart(f"the states of num_envs={e} envs and their rollout_length={t} resets",
+            MemoryPart(f"the states of num_envs={e} envs and up to rollout_length={t} resets each",
                        4 * e * (1 + t) * (2 * obs + 4), ("num_envs", "rollout_length")),
             MemoryPart(f"the probe's num_envs={e} x grad_variance_samples={g} draws",
                        4 * e * g * (d + 2 * obs + 2), ("num_envs", "grad_variance_samples"))]
@@ -381,24 +381,39 @@ class A2C(shared.ParamsRunner):
             out["dq_da"] = jax.grad(shared.q_fn(self, cfg, value, state, t_env))(a)
         return jax.tree.map(lambda x: x[0], nxt), out
 
+    def resets_per_step(self, cfg) -> bool:
+        """Whether a rollout draws a fresh State per step and env (T x E of them), or one per
+        env: where episodes never end before the episode length L (the env's
+        `terminates_early` False: Pendulum, gymnax's Pendulum-v1) and T <= L, an env ends at
+        most one episode in a rollout's T steps, so one fresh State per env serves it."""
+        early = getattr(self.base, "terminates_early", True)
+        return bool(early) or cfg.rollout_length > self.length
+
     def rollout_draws(self, cfg, key):
-        """Every random number of a rollout's T steps, drawn before its loop, leaves (T, E, ...):
-        the `step_draws` of all T x E steps at once from one key of split(key), and the fresh
-        State of each step's and env's reset from the other's split into T x E keys. (Earlier
-        code gave each step its own keys, fold_in(key, t) split per env and again per draw: the
-        same distribution, other numbers, and 24 threefry loops an update against 15:
+        """Every random number of a rollout's T steps, drawn before its loop: the `step_draws`
+        of all T x E steps at once from one key of split(key), leaves (T, E, ...), and the
+        fresh States of the envs' resets from the other's split, T x E of them (leaves
+        (T, E, ...)) or, where `resets_per_step` is False, E (leaves (E, ...)). (Earlier code
+        gave each step its own keys, fold_in(key, t) split per env and again per draw, and
+        drew T x E resets everywhere: the same distribution, other numbers;
         benchmarks/results/HISTORY.md.)"""
         k_steps, k_resets = jax.random.split(key)
         lead = (cfg.rollout_length, cfg.num_envs)
+        if not self.resets_per_step(cfg):
+            fresh = jax.vmap(self.env.reset)(jax.random.split(k_resets, cfg.num_envs))
+            return self.step_draws(cfg, k_steps, lead), fresh
         fresh = jax.vmap(self.env.reset)(jax.random.split(k_resets, math.prod(lead)))
         return (self.step_draws(cfg, k_steps, lead),
                 jax.tree.map(lambda x: x.reshape(lead + x.shape[1:]), fresh))
 
     def rollout(self, cfg, nets, theta, eta, sigma, carry, key):
         """T steps of the E envs; an env that ends its episode is reset at once."""
+        draws, fresh = self.rollout_draws(cfg, key)
+        per_step = self.resets_per_step(cfg)
+
         def one(c, x):
             states, t_env, ep_ret, ended_sum, ended_count = c
-            draws, fresh = x
+            draws, fresh_t = x if per_step else (x, fresh)
             nxt, out = jax.vmap(lambda s, te, d: self.drawn_step(cfg, nets, theta, eta, sigma,
                                                                  s, te, d))(states, t_env, draws)
             end = jnp.maximum(out["done"], out["trunc"])
@@ -406,11 +421,11 @@ class A2C(shared.ParamsRunner):
             ended_sum = ended_sum + jnp.sum(end * ep_ret)
             ended_count = ended_count + jnp.sum(end)
             states = jax.tree.map(lambda f, n: jnp.where(
-                jnp.reshape(end, end.shape + (1,) * (f.ndim - 1)) > 0, f, n), fresh, nxt)
+                jnp.reshape(end, end.shape + (1,) * (f.ndim - 1)) > 0, f, n), fresh_t, nxt)
             t_env = jnp.where(end > 0, 0, t_env + 1)
             ep_ret = jnp.where(end > 0, 0.0, ep_ret)
             return (states, t_env, ep_ret, ended_sum, ended_count), out
-        return jax.lax.scan(one, carry, self.rollout_draws(cfg, key))
+        return jax.lax.scan(one, carry, (draws, fresh) if per_step else draws)
 
     # --- the update ---------------------------------------------------------------------------
     def update(self, cfg, nets, txs, params: Params, sigma, batch):
