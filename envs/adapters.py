@@ -10,7 +10,8 @@ branching:
 - gymnax: the step is the library's `step_env` (its `step` resets at the end of an episode).
   `pipeline_state` is (gymnax's env state, a key); a step splits the key as gymnax's own `step`
   does, k_step, k_next = split(key), calls step_env(k_step, ...) and carries k_next (an env
-  whose step_env does not read its key, such as Pendulum-v1, carries the key unsplit). done is
+  whose step_env does not read its key, such as Pendulum-v1, carries the key unsplit, and its
+  reset is reset_env(key) itself). done is
   gymnax's `terminated` (`terminates_early`: whether step_env can report it at all; the time
   limit is the trainer's episode length, max_episode_steps =
   params.max_steps_in_episode). Needs gymnax >= 1.1 (whose step_env reports termination only):
@@ -198,8 +199,10 @@ class GymnaxEnv(_Adapter):
         self.max_episode_steps = int(env_params.max_steps_in_episode)
 
     def reset(self, rng: jax.Array) -> State:
-        """gymnax's reset_env(k_reset); the State carries k_next for the steps' keys."""
-        k_reset, k_next = jax.random.split(rng)
+        """gymnax's reset_env(k_reset); the State carries k_next for the steps' keys, where
+        step_env reads one (`step_uses_key`: k_reset, k_next = split(rng)), else rng itself
+        (k_reset = rng, carried unread)."""
+        k_reset, k_next = jax.random.split(rng) if self.step_uses_key else (rng, rng)
         obs, env_state = self.env.reset_env(k_reset, self.params)
         zero = jnp.zeros((), jnp.float32)
         return State(pipeline_state=_strong((env_state, k_next)),

@@ -54,7 +54,7 @@ def test_gymnax_step_is_gymnax_step_without_its_reset(ident):
                 lib_reward=reward, done=nxt.done, lib_done=terminated,
                 time=nxt.pipeline_state[0].time, lib_time=lib_state.time)
         state = env.reset(key)
-        k_reset, _ = jax.random.split(key)
+        k_reset = jax.random.split(key)[0] if env.step_uses_key else key
         _, lib_state0 = lib.reset_env(k_reset, params)
         # the independent loop's keys: the adapter's stream (split(key)[1], then split each step)
         first = state.pipeline_state[1]
@@ -89,6 +89,10 @@ def test_gymnax_step_splits_its_key_where_step_env_reads_it(ident, reads_key, te
     assert env.terminates_early is terminates   # step_env can report `terminated` at all
     state = env.reset(jax.random.key(0))
     key = state.pipeline_state[1]
+    k_reset, k_first = jax.random.split(jax.random.key(0)) if reads_key else (
+        jax.random.key(0),) * 2     # the reset's key: rng itself where no step reads one
+    np.testing.assert_array_equal(jax.random.key_data(key), jax.random.key_data(k_first))
+    np.testing.assert_array_equal(state.obs, env.env.reset_env(k_reset, env.params)[0])
     a = jnp.full(env.action_shape, 0.3, jnp.float32)
     nxt = jax.jit(env.step)(state, a)
     k_step, k_next = jax.random.split(key) if reads_key else (key, key)

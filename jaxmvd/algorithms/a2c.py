@@ -323,8 +323,13 @@ class A2C(shared.ParamsRunner):
         than the arithmetic it feeds); what stays in it is the env's own draws in its step or
         reset, and under q_source "rollout" a branch's later steps' noise, from its k_branch
         (`branch_rollout`)."""
+        return self.keyed_draws(cfg, jax.random.split(key, 4), lead)
+
+    def keyed_draws(self, cfg, keys, lead=()):
+        """`step_draws` from its four keys (the action's, the mean MVD's, a learned sigma's and
+        the branches'), already split."""
         e = est.get(cfg.estimator)
-        k_act, k_mvd, k_std, k_branch = jax.random.split(key, 4)
+        k_act, k_mvd, k_std, k_branch = keys
         shape = tuple(lead) + (self.action_dim,)
 
         def behind_lead(x):  # noise (k,) + lead + (D,) -> lead + (k, D)
@@ -390,21 +395,22 @@ class A2C(shared.ParamsRunner):
         return bool(early) or cfg.rollout_length > self.length
 
     def rollout_draws(self, cfg, key):
-        """Every random number of a rollout's T steps, drawn before its loop: the `step_draws`
-        of all T x E steps at once from one key of split(key), leaves (T, E, ...), and the
-        fresh States of the envs' resets from the other's split, T x E of them (leaves
-        (T, E, ...)) or, where `resets_per_step` is False, E (leaves (E, ...)). (Earlier code
-        gave each step its own keys, fold_in(key, t) split per env and again per draw, and
-        drew T x E resets everywhere: the same distribution, other numbers;
+        """Every random number of a rollout's T steps, drawn before its loop, from one split of
+        its key: the first four keys give the `step_draws` of all T x E steps at once
+        (`keyed_draws`, leaves (T, E, ...)), the others the fresh States of the envs' resets,
+        T x E of them (leaves (T, E, ...)) or, where `resets_per_step` is False, E (leaves
+        (E, ...)). (Earlier code gave each step its own keys, fold_in(key, t) split per env
+        and again per draw, then split the key in two and each half again, and drew T x E
+        resets everywhere: the same distribution, other numbers;
         benchmarks/results/HISTORY.md.)"""
-        k_steps, k_resets = jax.random.split(key)
         lead = (cfg.rollout_length, cfg.num_envs)
-        if not self.resets_per_step(cfg):
-            fresh = jax.vmap(self.env.reset)(jax.random.split(k_resets, cfg.num_envs))
-            return self.step_draws(cfg, k_steps, lead), fresh
-        fresh = jax.vmap(self.env.reset)(jax.random.split(k_resets, math.prod(lead)))
-        return (self.step_draws(cfg, k_steps, lead),
-                jax.tree.map(lambda x: x.reshape(lead + x.shape[1:]), fresh))
+        per_step = self.resets_per_step(cfg)
+        keys = jax.random.split(key, 4 + (math.prod(lead) if per_step else cfg.num_envs))
+        draws = self.keyed_draws(cfg, keys[:4], lead)
+        fresh = jax.vmap(self.env.reset)(keys[4:])
+        if per_step:
+            fresh = jax.tree.map(lambda x: x.reshape(lead + x.shape[1:]), fresh)
+        return draws, fresh
 
     def rollout(self, cfg, nets, theta, eta, sigma, carry, key):
         """T steps of the E envs; an env that ends its episode is reset at once."""
