@@ -8,7 +8,9 @@ full RBF grid of `jaxmvd.features`, weights starting at zero), "linear" (weights
 observation plus a bias, zero at the start), "mlp" (`Config.hidden` layers, `Config.activation`,
 hand-written in `mlp.py`), "quadratic" (the critic's only: linear in s_i s_j, s and 1,
 `quadratic.py`). The general actor-critic (`jaxmvd.algorithms.general_ac`)
-differentiates apply with `jax.vjp`, whatever it computes. `REGISTRY` is the one list of them:
+differentiates apply with `jax.vjp`, whatever it computes; a parametrisation may also give a
+hand-written `(forward, pullback)` pair (`base.py`; the MLP does, and a2c's update pulls back
+through its rollout's forward pass with it). `REGISTRY` is the one list of them:
 each module gives `make(cfg, obs_dim, out_dim, low, high)` and `num_params(cfg, obs_dim,
 out_dim)` (the count the memory check uses and the built one reports), and a module that reads
 Config fields of its own lists them as `FIELDS` (rbf: rbf_per_dim, rbf_width; mlp: hidden,
