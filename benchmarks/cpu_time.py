@@ -17,7 +17,10 @@ For each of the paper's four Table-2 cells (paper preset) it measures, through t
   of the reference's training episodes alone against ours for the whole epoch (a lower bound),
   and CPU time (ours uses every core, the reference one).
 - the Numba loop (`benchmarks/reference_numba.py`, the `bench` extra), 30 runs in parallel over
-  runs on 2 threads (all cores) and on 1, timed in the same alternation; its compile time apart
+  runs on 2 threads (all cores) and on 1, timed in the same alternation, against the trainer's
+  second call of each repeat's compiled program (warm against warm: the Numba loop's calls
+  come after its compile; the trainer's first call after its compile is reported beside it,
+  and MountainCar's ratios are the issue's 1.2x targets); its compile time apart
   (a cold compile in a fresh process with an empty numba cache, and this process's first call,
   which loads numba's on-disk cache when it is warm). Without numba the Numba columns say
   "skipped" and why;
@@ -118,6 +121,16 @@ def main(argv=None) -> None:
                     cpu_s_per_epoch=t["cpu_seconds"] / cfg.epochs,
                     reward=r.summary()["reward_mean"])
 
+    def warm_timed(cfg):
+        # the same program again, compiled by the `timed` call before it: the steady-state
+        # time the Numba loop's (whose compile is not counted either) is compared with
+        r = train(cfg, key)
+        t = r.timings
+        return dict(wall_s=t["run_seconds"], cpu_s=t["cpu_seconds"],
+                    compile_s=t["compile_seconds"],
+                    wall_s_per_run_epoch=t["run_seconds"] / (cfg.num_runs * cfg.epochs),
+                    cpu_s_per_run_epoch=t["cpu_seconds"] / (cfg.num_runs * cfg.epochs))
+
     numba_compile = numba_cold_compile = None
     if reference_numba is not None:
         numba_cold_compile = cold_numba_compile()
@@ -143,27 +156,35 @@ def main(argv=None) -> None:
         # The 30-run cell and the reference alternate --repeats times; each side reports the
         # repeat with its median wall time, so that a slow spell of a shared machine counts
         # against both alike.
-        fulls, refs, nb2, nb1 = [], [], [], []
+        fulls, warms, refs, nb2, nb1 = [], [], [], [], []
         for _ in range(args.repeats):
             fulls.append(timed(Config.paper(env, est, epochs=args.epochs)))
+            warms.append(warm_timed(Config.paper(env, est, epochs=args.epochs)))
             if reference_numba is not None:
                 nb2.append(numba_timed(env, est, threads=os.cpu_count()))
                 nb1.append(numba_timed(env, est, threads=1))
             refs.append(reference_numpy.run(env, est, args.reference_epochs, seed=0))
         full = median_by(fulls, lambda r: r["wall_s"])
+        warm = median_by(warms, lambda r: r["wall_s"])
         ref = median_by(refs, lambda r: r["wall_s"])
         numba_cell = None
         if reference_numba is not None:
+            # warm against warm: the trainer's second call of its compiled program against the
+            # Numba loop's calls after its compile; the first call after the compile apart
             n2, n1 = (median_by(x, lambda r: r["wall_s"]) for x in (nb2, nb1))
             numba_cell = dict(
-                all_threads=n2, one_thread=n1,
-                trainer_over_numba=full["wall_s_per_run_epoch"] / n2["wall_s_per_run_epoch"],
-                trainer_over_numba_1thread=full["wall_s_per_run_epoch"]
+                all_threads=n2, one_thread=n1, trainer_warm=warm,
+                trainer_over_numba=warm["wall_s_per_run_epoch"] / n2["wall_s_per_run_epoch"],
+                trainer_over_numba_1thread=warm["wall_s_per_run_epoch"]
                 / n1["wall_s_per_run_epoch"],
-                trainer_over_numba_cpu=full["cpu_s_per_run_epoch"] / n2["cpu_s_per_run_epoch"],
+                trainer_over_numba_cpu=warm["cpu_s_per_run_epoch"] / n2["cpu_s_per_run_epoch"],
+                trainer_first_call_over_numba=full["wall_s_per_run_epoch"]
+                / n2["wall_s_per_run_epoch"],
                 all_threads_wall_s_per_run_epoch_all=[r["wall_s_per_run_epoch"] for r in nb2],
-                trainer_over_numba_paired=[f["wall_s_per_run_epoch"] / n["wall_s_per_run_epoch"]
-                                           for f, n in zip(fulls, nb2)])
+                trainer_warm_wall_s_per_run_epoch_all=[r["wall_s_per_run_epoch"]
+                                                       for r in warms],
+                trainer_over_numba_paired=[w["wall_s_per_run_epoch"] / n["wall_s_per_run_epoch"]
+                                           for w, n in zip(warms, nb2)])
         ratio = ref["s_per_epoch"] / full["wall_s_per_run_epoch"]
         total_wall += full["wall_s"] + full["compile_s"]
         cells.append(dict(env=env, estimator=est, one_run=one, runs30=full,
@@ -236,6 +257,11 @@ def main(argv=None) -> None:
         targets.append(("Pendulum MVD training at most 0.8x the Numba loop's time per run-epoch "
                         f"on {os.cpu_count()} threads", pmvd["numba"]["trainer_over_numba"], 0.8,
                         "x", "<="))
+        for c in cells:
+            if c["env"] == "mountaincar" and c["numba"] is not None:
+                targets.append((f"MountainCar {c['estimator'].upper()} at most 1.2x the Numba "
+                                f"loop's time per run-epoch on {os.cpu_count()} threads",
+                                c["numba"]["trainer_over_numba"], 1.2, "x", "<="))
     targets = [dict(target=name, value=value, limit=limit, unit=unit,
                     met=bool(value <= limit if op == "<=" else value >= limit))
                for name, value, limit, unit, op in targets]
@@ -348,29 +374,36 @@ def markdown(out) -> str:
     nb = out["numba"]
     lines += ["", "Side by side, ms per run-epoch, wall (CPU) (30 runs; medians; the NumPy "
               "reference is one run):", "",
-              "| cell | trainer | Numba, all threads | Numba, 1 thread | NumPy reference | "
-              "trainer / Numba (all threads): wall (CPU) | trainer / Numba (1 thread) |",
-              "|---|---|---|---|---|---|---|"]
+              "| cell | trainer | trainer, first call after its compile | Numba, all threads | "
+              "Numba, 1 thread | NumPy reference | trainer / Numba (all threads): wall (CPU) | "
+              "trainer / Numba (1 thread) | first call / Numba (all threads) |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for c in out["cells"]:
         f, n = c["runs30"], c["numba"]
-        nbs = (("skipped",) * 2 + ("-",) * 2) if n is None else (
+        nbs = (("skipped",) * 3 + ("-",) * 3) if n is None else (
+            f"{n['trainer_warm']['wall_s_per_run_epoch'] * 1e3:.3f} "
+            f"({n['trainer_warm']['cpu_s_per_run_epoch'] * 1e3:.3f})",
             f"{n['all_threads']['wall_s_per_run_epoch'] * 1e3:.3f} "
             f"({n['all_threads']['cpu_s_per_run_epoch'] * 1e3:.3f})",
             f"{n['one_thread']['wall_s_per_run_epoch'] * 1e3:.3f} "
             f"({n['one_thread']['cpu_s_per_run_epoch'] * 1e3:.3f})",
             f"{n['trainer_over_numba']:.2f} ({n['trainer_over_numba_cpu']:.2f})",
-            f"{n['trainer_over_numba_1thread']:.2f}")
-        lines.append(f"| {c['env']} {c['estimator'].upper()} | "
+            f"{n['trainer_over_numba_1thread']:.2f}",
+            f"{n['trainer_first_call_over_numba']:.2f}")
+        lines.append(f"| {c['env']} {c['estimator'].upper()} | {nbs[0]} | "
                      f"{f['wall_s_per_run_epoch'] * 1e3:.3f} ({f['cpu_s_per_run_epoch'] * 1e3:.3f})"
-                     f" | {nbs[0]} | {nbs[1]} | "
+                     f" | {nbs[1]} | {nbs[2]} | "
                      f"{c['reference_s_per_epoch'] * 1e3:.2f} ({c['reference_cpu_s_per_epoch'] * 1e3:.2f})"
-                     f" | {nbs[2]} | {nbs[3]} |")
+                     f" | {nbs[3]} | {nbs[4]} | {nbs[5]} |")
     if nb["skipped"]:
         lines += ["", f"Numba columns skipped: {nb['skipped']}"]
     else:
         lines += ["", f"Numba's compile: {nb['cold_compile_s']:.1f} s cold (fresh process, "
                   f"empty cache); {nb['first_call_s']:.1f} s for this process's first call "
-                  "(numba's on-disk cache, when warm). Not counted in its times above."]
+                  "(numba's on-disk cache, when warm). Not counted in its times above. The "
+                  "trainer's column is its second call of the compiled program (neither side's "
+                  "compile, nor the first run after it, counted), in the same alternation; the "
+                  "first call after the compile, the time of the table above, is beside it."]
     fp = out["fresh_process"]
     lines += ["", f"First `train` call of the Pendulum MVD cell in a fresh process: "
               f"{fp['first_call_s']:.2f} s including import and compile "
