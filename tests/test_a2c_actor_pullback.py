@@ -8,6 +8,7 @@ import dataclasses
 
 import chex
 import jax
+from jax.flatten_util import ravel_pytree
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -82,7 +83,7 @@ def test_a2c_update_through_the_rollouts_forward_pass_is_the_vjp_update(estimato
     mu = jax.vmap(jax.vmap(jax.vmap(actor.apply, in_axes=(None, 0)), in_axes=(None, 0)))(
         jax.tree.map(lambda x: x + 0.3, carry.params.theta), kept["obs"])
     np.testing.assert_allclose(kept["mu"], mu, rtol=1e-6, atol=1e-7)
-    scale = float(jnp.abs(jax.flatten_util.ravel_pytree(direction_ref)[0]).max())
+    scale = float(jnp.abs(ravel_pytree(direction_ref)[0]).max())
     assert scale > 0
     chex.assert_trees_all_close(direction, direction_ref, rtol=2e-5, atol=1e-6 * scale)
     chex.assert_trees_all_close(new, new_ref, rtol=2e-5, atol=1e-6)
