@@ -217,12 +217,12 @@ class GymnaxEnv(_Adapter):
         _, env_state = jax.eval_shape(self.env.reset_env, key, self.params)
         action = jax.ShapeDtypeStruct(self.action_shape, jnp.float32)
         step = lambda k, s, a: self.env.step_env(k, s, a, self.params)  # noqa: E731
-        jaxpr = jax.make_jaxpr(step)(key, env_state, action).jaxpr
+        closed, shapes = jax.make_jaxpr(step, return_shape=True)(key, env_state, action)
+        jaxpr = closed.jaxpr
         k = jaxpr.invars[0]
         uses_key = any(v is k for eqn in jaxpr.eqns for v in eqn.invars) or \
             any(v is k for v in jaxpr.outvars)
-        outs = jax.tree.unflatten(jax.tree.structure(jax.eval_shape(
-            step, key, env_state, action)), jaxpr.outvars)
+        outs = jax.tree.unflatten(jax.tree.structure(shapes), jaxpr.outvars)
         terminated = outs[3]
         never = isinstance(terminated, jax_core.Literal) and not bool(terminated.val)
         return uses_key, not never

@@ -391,8 +391,7 @@ class A2C(shared.ParamsRunner):
         env: where episodes never end before the episode length L (the env's
         `terminates_early` False: Pendulum, gymnax's Pendulum-v1) and T <= L, an env ends at
         most one episode in a rollout's T steps, so one fresh State per env serves it."""
-        early = getattr(self.base, "terminates_early", True)
-        return bool(early) or cfg.rollout_length > self.length
+        return self.terminates_early() or cfg.rollout_length > self.length
 
     def rollout_draws(self, cfg, key):
         """Every random number of a rollout's T steps, drawn before its loop, from one split of

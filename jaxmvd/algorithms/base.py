@@ -97,6 +97,11 @@ class Runner(abc.ABC):
         """The env steps of one epoch, the same for every run; None where not counted."""
         return None
 
+    def terminates_early(self) -> bool:
+        """Whether the env's episodes can end before the episode length (the env's
+        `terminates_early`; an env that does not say is taken to)."""
+        return bool(getattr(getattr(self.env, "unwrapped", self.env), "terminates_early", True))
+
     def lanes_per_group(self, cfg, devices) -> Optional[int]:
         """The most lanes of a group (one `vmap`, the groups one after the other) this program
         runs best with on `devices`; None: the executor's choice."""

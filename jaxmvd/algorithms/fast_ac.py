@@ -109,11 +109,6 @@ class FastAC(Runner):
             return None
         return 1 if self.terminates_early() else None
 
-    def terminates_early(self) -> bool:
-        """Whether the env's episodes can end before the episode length (the env's
-        `terminates_early`; an env that does not say is taken to)."""
-        return bool(getattr(getattr(self.env, "unwrapped", self.env), "terminates_early", True))
-
     def rbf(self, cfg):
         return RBF(self.low, self.high, cfg.rbf_per_dim, cfg.rbf_width, lane=LANE)
 

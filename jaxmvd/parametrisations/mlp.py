@@ -61,13 +61,6 @@ def make_mlp(obs_dim, out_dim, hidden, activation) -> Parametrisation:
             layers.append((w.astype(jnp.float32), jnp.zeros((n,), jnp.float32)))
         return layers
 
-    def apply(layers, obs):
-        x = obs
-        for w, b in layers[:-1]:
-            x = act(x @ w + b)
-        w, b = layers[-1]
-        return x @ w + b
-
     def forward(layers, obs):
         """apply's outputs, and the residuals: each hidden layer's output h_l."""
         x, hs = obs, []
@@ -76,6 +69,9 @@ def make_mlp(obs_dim, out_dim, hidden, activation) -> Parametrisation:
             hs.append(x)
         w, b = layers[-1]
         return x @ w + b, tuple(hs)
+
+    def apply(layers, obs):
+        return forward(layers, obs)[0]
 
     def pullback(layers, obs, hs, g):
         """Backpropagation over a batch, per layer from the last, with G_L = g and the layers'
