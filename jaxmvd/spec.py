@@ -24,6 +24,13 @@ from jaxmvd.fields import MAX_WEIGHT_BYTES
 MAX_ROLLOUT_STEPS = 2**22
 
 
+def bare_env(env):
+    """The env beneath brax's wrappers (their `unwrapped`), or env itself where it is bare: where
+    the env says what it is (max_episode_steps, observation bounds, terminates_early,
+    exact_gradient, ...)."""
+    return getattr(env, "unwrapped", env)
+
+
 class EnvSpec(NamedTuple):
     """The env's observation bounds (float32 vectors, None where the env has none or the config
     needs none) and the episode length."""
@@ -81,7 +88,7 @@ def episode_length(env, cfg) -> int:
     """cfg.episode_length, else the env's own max_episode_steps (one-line error if neither)."""
     if cfg.episode_length is not None:
         return int(cfg.episode_length)
-    base = getattr(env, "unwrapped", env)
+    base = bare_env(env)
     length = getattr(base, "max_episode_steps", None)
     if length is None:
         raise ValueError(f"env {type(base).__name__} has no max_episode_steps; "
@@ -92,7 +99,7 @@ def episode_length(env, cfg) -> int:
 def env_spec(env, cfg, max_weight_bytes: int = MAX_WEIGHT_BYTES) -> EnvSpec:
     """The env's `EnvSpec` for cfg, after the checks of its interface, bounds and memory
     (one-line ValueError, `WeightMemoryError` for the memory)."""
-    base = getattr(env, "unwrapped", env)
+    base = bare_env(env)
     if not all(hasattr(env, name) for name in ("reset", "step", "action_size")):
         raise ValueError(f"env={type(env).__name__} is not a brax Env: it needs reset, step and "
                          "action_size")
@@ -118,7 +125,7 @@ def env_spec(env, cfg, max_weight_bytes: int = MAX_WEIGHT_BYTES) -> EnvSpec:
 def _general_spec(env, cfg, max_weight_bytes: int = MAX_WEIGHT_BYTES) -> EnvSpec:
     """The general path's checks: bounds only where an rbf parametrisation needs them, the
     parameters (and optimiser states) of the chosen parametrisations within max_weight_bytes."""
-    base = getattr(env, "unwrapped", env)
+    base = bare_env(env)
     action_dim = int(env.action_size)
     if action_dim < 1:
         raise ValueError(f"env action_size={action_dim}; the Gaussian policy needs at least 1")
@@ -193,7 +200,7 @@ def weight_bytes(cfg, env) -> int:
     runs, as `check` counts them against max_weight_bytes."""
     if not uses_fast_path(cfg, env):
         return 4 * _general_floats(cfg, env) * cfg.num_runs
-    base = getattr(env, "unwrapped", env)
+    base = bare_env(env)
     return 2 * 4 * cfg.rbf_per_dim ** len(np.asarray(base.observation_low)) * cfg.num_runs
 
 

@@ -38,7 +38,7 @@ import envs
 from jaxmvd import algorithms, backend, distributed
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
 from jaxmvd.result import Result
-from jaxmvd.spec import env_spec
+from jaxmvd.spec import bare_env, env_spec
 
 
 def check(cfg: Config, env=None, max_weight_bytes: int = MAX_WEIGHT_BYTES):
@@ -325,7 +325,7 @@ def make_result(cfg: Config, outs: dict, theta, eta, timings: dict, runner,
                          f"outputs are Result array fields ({', '.join(Result.array_fields())})"
                          " and 'finite'")
     bad = ~outs.pop("finite")
-    base = getattr(env, "unwrapped", env)
+    base = bare_env(env)
     low, high = (None if x is None else x.tolist() for x in (runner.low, runner.high))
     per_epoch = runner.env_steps_per_epoch(cfg)
     if per_epoch is not None:  # the same for every run (a2c: E T (1 + K H) per update)

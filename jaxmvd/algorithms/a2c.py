@@ -229,7 +229,6 @@ class A2C(shared.ParamsRunner):
         self.obs_dim, self.action_dim = shared.dims(env)
         self.truth = shared.has_exact_gradient(cfg, env, self.length)
         self.updates = updates_per_epoch(cfg, self.length)
-        self.base = getattr(env, "unwrapped", env)
         # q_source's env checks (oracle's exact Q over the whole horizon, rollout's budget of
         # branch steps to the episode's end): jaxmvd.spec, for every algorithm, before this
         # runner is built

@@ -37,7 +37,7 @@ from typing import NamedTuple, Optional
 
 import jax
 
-from jaxmvd.spec import EnvSpec, RunMemoryError, weight_bytes
+from jaxmvd.spec import EnvSpec, RunMemoryError, bare_env, weight_bytes
 
 # The Result arrays every runner's epoch gives (beside "finite").
 OUTPUTS = ("returns", "eval_returns", "grad_variance", "sigma")
@@ -60,6 +60,7 @@ class Runner(abc.ABC):
 
     def __init__(self, cfg, env, spec: EnvSpec):
         self.env = env
+        self.base = bare_env(env)  # where the env says what it is
         self.spec = spec
         self.low, self.high, self.length = spec
 
@@ -100,7 +101,7 @@ class Runner(abc.ABC):
     def terminates_early(self) -> bool:
         """Whether the env's episodes can end before the episode length (the env's
         `terminates_early`; an env that does not say is taken to)."""
-        return bool(getattr(getattr(self.env, "unwrapped", self.env), "terminates_early", True))
+        return bool(getattr(self.base, "terminates_early", True))
 
     def lanes_per_group(self, cfg, devices) -> Optional[int]:
         """The most lanes of a group (one `vmap`, the groups one after the other) this program

@@ -158,7 +158,6 @@ class GeneralAC(shared.ParamsRunner):
         super().__init__(cfg, env, spec)
         self.obs_dim, self.action_dim = shared.dims(env)
         self.truth = shared.has_exact_gradient(cfg, env, self.length)
-        self.base = getattr(env, "unwrapped", env)
         # the critic's error against the exact value (the truth probe under "critic")
         self.track_value = (self.truth and cfg.q_source == "critic"
                             and callable(getattr(self.base, "exact_value", None)))

@@ -20,6 +20,7 @@ from jaxmvd import estimators as est
 from jaxmvd import optim, parametrisations
 from jaxmvd.algorithms.base import Runner
 from jaxmvd.schedule import learns_sigma
+from jaxmvd.spec import bare_env
 
 # The parameters' initial key is fold_in(run key, INIT_STREAM), a stream no epoch uses.
 INIT_STREAM = 2**32 - 1
@@ -61,7 +62,7 @@ def has_exact_gradient(cfg, env, length) -> bool:
     """Whether the gradient-truth diagnostics run (decided at set-up): the "linear" policy
     mu(s) = K s + b on an env with `exact_gradient(K, b, sigma, gamma)` (envs.lqr.LQR), trained
     over the env's whole horizon (episode_length = its max_episode_steps)."""
-    base = getattr(env, "unwrapped", env)
+    base = bare_env(env)
     return (cfg.policy == "linear" and callable(getattr(base, "exact_gradient", None))
             and length == getattr(base, "max_episode_steps", None))
 
@@ -195,7 +196,7 @@ def linear_gain(theta):
 def true_gradient(run, cfg, theta, sigma):
     """The exact (dJ/dK, dJ/db) of the linear policy theta = {w = K', b} at sigma
     (`env.exact_gradient`), in theta's layout."""
-    base = getattr(run.env, "unwrapped", run.env)
+    base = run.base
     dK, db, _ = base.exact_gradient(theta["w"].T, theta["b"], sigma, cfg.gamma)
     return dict(w=dK.T, b=db)
 
@@ -203,7 +204,7 @@ def true_gradient(run, cfg, theta, sigma):
 def true_returns(run, cfg, theta, sigma) -> dict:
     """{true_return: exact J of the linear policy theta at sigma = 0, true_return_sigma: at
     sigma} (`env.exact_return`), or {} on an env without it."""
-    base = getattr(run.env, "unwrapped", run.env)
+    base = run.base
     if not callable(getattr(base, "exact_return", None)):
         return {}
     K, b = linear_gain(theta)
