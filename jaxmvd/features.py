@@ -38,6 +38,7 @@ class RBF:
     per_dim: int             # n centres per dimension
     width: float             # sigma_r (may be a traced scalar inside the trainer)
     lane: int = 1            # pad the last axis to a multiple of this
+    inline: bool = False     # values with no library call (`dot_many`, `_dot_inline`)
 
     @property
     def dim(self) -> int:
@@ -104,6 +105,8 @@ class RBF:
         The first axis is contracted first: measured on the CPU, that is faster than starting
         from the last (see benchmarks/results/HISTORY.md).
         """
+        if self.inline:
+            return self._dot_inline(w, gs)
         if 1 < gs.shape[0] <= SPLIT_STATES:
             # A few states: one matrix-vector pass per state. XLA's CPU backend would hand
             # the batched product to a library kernel, which keeps the episode's loop out of
@@ -120,6 +123,18 @@ class RBF:
         for g_k in rest:
             out = jnp.einsum("kb...,kb->k...", out, g_k)
         return self.kappa * out
+
+    def _dot_inline(self, w, gs):
+        """`dot_many` as products and sums over each axis in turn, which XLA emits in line:
+        no dot it would hand to Eigen or YNN. XLA's CPU backend compiles a loop into one
+        kernel only where nothing in it (nested loops included) calls a library, so with
+        `inline` a lane's whole program can be one kernel
+        (`jaxmvd.algorithms.fast_ac.FastAC.grouped_chunk`)."""
+        *heads, last = self._per_axis(gs)
+        out = w[None]                                      # (1 or k, n, ..., n, m)
+        for g_k in heads:
+            out = jnp.sum(out * g_k.reshape(g_k.shape + (1,) * (out.ndim - 2)), axis=1)
+        return self.kappa * jnp.sum(out * last, axis=-1)
 
     def outer(self, g):
         """phi(s) as a tensor of self.shape, from its factors."""

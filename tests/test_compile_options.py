@@ -64,7 +64,8 @@ def test_the_episode_loops_compile_into_small_loop_kernels(monkeypatch, env, est
     """With jaxmvd's small-loop threshold (`jaxmvd.backend.use_small_loop_kernels`), XLA
     compiles the training episode's blocks and steps and the evaluation episode each into one
     kernel: below the epochs' loop no while loop is left to run thunk by thunk (a scatter, or a
-    batched product handed to a library kernel, in a step would keep it there)."""
+    batched product handed to a library kernel, in a step would keep it there). MountainCar's
+    lanes, one a group, compile into one kernel whole."""
     import sys
     from pathlib import Path
 
@@ -97,7 +98,13 @@ def test_the_episode_loops_compile_into_small_loop_kernels(monkeypatch, env, est
         for child in row["children"]:
             yield from walk(child)
     rows = list(walk(thunks.tree(comps, entry, groups=groups > 1)))
-    # the program (and its groups' loop), and at most its epochs' loop (a small cell's is one
-    # kernel too)
-    assert [r["label"] for r in rows] in (outer, outer + ["epoch"]), [r["label"] for r in rows]
+    labels = [r["label"] for r in rows]
+    if env == "mountaincar":
+        # a lane alone (FastAC.grouped_chunk): no library call anywhere in a lane's program,
+        # so its groups' loop, epochs and all, is one kernel: no loop is left outside it
+        assert labels == ["program"], labels
+    else:
+        # the program (and its groups' loop), and at most its epochs' loop (a small cell's is
+        # one kernel too)
+        assert labels in (outer, outer + ["epoch"]), labels
     assert 'xla_cpu_small_call="true"' in compiled[-1].as_text()

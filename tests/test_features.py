@@ -284,3 +284,30 @@ def test_kernel_columns_is_the_kernel_matrix_of_states_stored_by_column(case, qu
     np.testing.assert_allclose(got, want, rtol=1e-4, atol=float(1e-6 * scale.max()) + 1e-30)
     np.testing.assert_allclose(got, np.asarray(rbf.kernel_matrix(jnp.moveaxis(gt, -1, 0), g2)),
                                rtol=1e-5, atol=float(1e-6 * scale.max()) + 1e-30)
+
+
+@pytest.mark.parametrize("states", [1, 3, 10])
+@pytest.mark.parametrize("case", CASES, ids=IDS)
+def test_inline_values_match_the_library_ones_and_hold_no_dot(case, states):
+    """`RBF(inline=True)` (a MountainCar lane alone on the CPU, `FastAC.grouped_chunk`): the
+    same w . phi(s) as the default formulation and as Appendix A, to float32 rounding, from
+    products and sums only (no dot_general, which XLA's CPU backend may hand to a library)."""
+    low, high, n, width = case
+    plain, inline = RBF(low, high, n, width, lane=16), RBF(low, high, n, width, lane=16,
+                                                         inline=True)
+    rng = np.random.default_rng(11)
+    w = jnp.asarray(rng.normal(size=plain.shape), jnp.float32)
+    obs = observations(low, high, 11, count=states)[:states]
+    gs = plain.factors(jnp.asarray(obs))
+    got = np.asarray(inline.dot_many(w, gs))
+    ref = np.array([float(np.asarray(plain.unpad(w), np.float64)
+                          @ appendix_a(o, low, high, n, width)) for o in obs])
+    scale = np.array([float(np.abs(np.asarray(plain.unpad(w), np.float64))
+                            @ appendix_a(o, low, high, n, width)) for o in obs])
+    assert got.shape == (states,)
+    assert np.all(np.abs(got - ref) <= 1e-5 * scale + 1e-30), (got, ref)
+    np.testing.assert_allclose(got, np.asarray(plain.dot_many(w, gs)), rtol=0,
+                               atol=1e-5 * float(scale.max()))
+    jaxpr = str(jax.make_jaxpr(inline.dot_many)(w, gs))
+    assert "dot_general" not in jaxpr
+    assert "dot_general" in str(jax.make_jaxpr(plain.dot_many)(w, gs))

@@ -27,10 +27,13 @@ def test_one_lane_a_group_where_vmapped_lanes_would_idle(env, estimator, want):
     assert trainer.runner_layout(cfg, runner, two) == ((30, 15) if want == 1 else (30, 1))
 
 
-def test_the_runs_do_not_depend_on_the_group():
-    """One lane a group (the default here) against one vmapped group: the same runs, to
-    float32 rounding (XLA orders a few sums differently for a vmapped lane)."""
-    cfg = Config.paper("mountaincar", "mvd", **TINY)
+@pytest.mark.parametrize("estimator", ["mvd", "sf"])
+def test_the_runs_do_not_depend_on_the_group(estimator):
+    """One lane a group (the default here; its RBF values inline and its probe's draws one
+    after the other, `FastAC.grouped_chunk`) against one vmapped group (the library's dots,
+    the draws vmapped): the same runs, to float32 rounding (XLA orders a few sums
+    differently)."""
+    cfg = Config.paper("mountaincar", estimator, **TINY)
     env = trainer.check(cfg)
     runner = algorithms.make_runner(cfg, env)
     keys = trainer.run_keys(0, cfg.num_seeds, cfg.num_repeats)

@@ -15,6 +15,7 @@ test_general.py` checks equal to this one on the paper's settings.
 """
 from __future__ import annotations
 
+import copy
 from typing import Any, NamedTuple
 
 import jax
@@ -109,8 +110,31 @@ class FastAC(Runner):
             return None
         return 1 if self.terminates_early() else None
 
+    # The RBF values with no library call (`RBF.inline`) and the probe's draws one after the
+    # other: set on a copy of the runner by `grouped_chunk` where a lane runs alone.
+    inline_values = False
+
     def rbf(self, cfg):
-        return RBF(self.low, self.high, cfg.rbf_per_dim, cfg.rbf_width, lane=LANE)
+        return RBF(self.low, self.high, cfg.rbf_per_dim, cfg.rbf_width, lane=LANE,
+                   inline=self.inline_values)
+
+    def grouped_chunk(self, groups, cfg, lane_values, run_keys, carry, epoch_ids):
+        """`Runner.grouped_chunk`. Where each group is one lane on the CPU and the env's
+        episodes can end early (MountainCar, `lanes_per_group`), a lane's program leaves no
+        library call (an Eigen dot, a YNN fusion) anywhere in it: the RBF values inline
+        (`RBF.inline`) and the probe's draws one after the other (`lax.map`; vmapped, their
+        product went to YNN). XLA then compiles the lane's whole loop over the chunk's epochs
+        into one kernel (`jaxmvd.backend.use_small_loop_kernels`), where each epoch's own work
+        (reset, keys, probe, the episode's first values) ran as some 100 thunks beside the
+        episode's kernel. Pendulum keeps the library calls: a Pendulum lane alone ran 2-11x
+        slower as one kernel (its 15 x 15 x 16 tensors), and its lanes run vmapped anyway.
+        Measured: benchmarks/results/HISTORY.md."""
+        if (run_keys.shape[0] == groups and not self.inline_values and self.terminates_early()
+                and jax.default_backend() == "cpu"):
+            alone = copy.copy(self)
+            alone.inline_values = True
+            return alone.grouped_chunk(groups, cfg, lane_values, run_keys, carry, epoch_ids)
+        return super().grouped_chunk(groups, cfg, lane_values, run_keys, carry, epoch_ids)
 
     def branch_continuation(self, cfg, done, t):
         """The continuation of a branch's V(s'+-). From s_t (mvd_branch_state "current") it is
@@ -294,8 +318,9 @@ class FastAC(Runner):
         q = self.q_hat(cfg, rbf, lambda gn: rbf.dot(eta, gn), origin, 0)
         n = cfg.grad_variance_samples
         keys = jax.random.split(key, n)
-        draws = jax.vmap(lambda k: est.gaussian_mean_grad(
-            cfg.estimator, q, mu, sigma, k, baseline=v))(keys)   # unbiased dJ/dmu estimates
+        one = lambda k: est.gaussian_mean_grad(cfg.estimator, q, mu, sigma, k,  # noqa: E731
+                                               baseline=v)
+        draws = jax.lax.map(one, keys) if self.inline_values else jax.vmap(one)(keys)
         mean_var = jnp.var(draws * actor_scale(cfg, sigma), ddof=1)
         # the unbiased estimates' variance (differs from mean_var by c^2 when the MVD's signal
         # leaves c out), and their SNR |mean| / std (the same for the signal: a scale)
@@ -304,8 +329,9 @@ class FastAC(Runner):
         if not learns_sigma(cfg):
             return mean_var, None, extra
         keys = jax.random.split(jax.random.fold_in(key, n), n)
-        draws = jax.vmap(lambda k: est.gaussian_std_grad(
-            cfg.estimator, q, mu, sigma, k, baseline=v))(keys)
+        one = lambda k: est.gaussian_std_grad(cfg.estimator, q, mu, sigma, k,  # noqa: E731
+                                              baseline=v)
+        draws = jax.lax.map(one, keys) if self.inline_values else jax.vmap(one)(keys)
         return mean_var, jnp.var(draws, ddof=1), extra
 
     def feature_count(self, cfg):
