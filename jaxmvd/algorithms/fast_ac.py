@@ -119,17 +119,17 @@ class FastAC(Runner):
                    inline=self.inline_values)
 
     def grouped_chunk(self, groups, cfg, lane_values, run_keys, carry, epoch_ids):
-        """`Runner.grouped_chunk`. Where each group is one lane on the CPU and the env's
-        episodes can end early (MountainCar, `lanes_per_group`), a lane's program leaves no
-        library call (an Eigen dot, a YNN fusion) anywhere in it: the RBF values inline
-        (`RBF.inline`) and the probe's draws one after the other (`lax.map`; vmapped, their
-        product went to YNN). XLA then compiles the lane's whole loop over the chunk's epochs
-        into one kernel (`jaxmvd.backend.use_small_loop_kernels`), where each epoch's own work
-        (reset, keys, probe, the episode's first values) ran as some 100 thunks beside the
-        episode's kernel. Pendulum keeps the library calls: a Pendulum lane alone ran 2-11x
-        slower as one kernel (its 15 x 15 x 16 tensors), and its lanes run vmapped anyway.
-        Measured: benchmarks/results/HISTORY.md."""
-        if (run_keys.shape[0] == groups and not self.inline_values and self.terminates_early()
+        """`Runner.grouped_chunk`. Where each group is one lane on the CPU (MountainCar's,
+        `lanes_per_group`) and the observation has at most 2 dimensions, a lane's program
+        leaves no library call (an Eigen dot, a YNN fusion) anywhere in it: the RBF values
+        inline (`RBF.inline`) and the probe's draws one after the other (`lax.map`; vmapped,
+        their product went to YNN). XLA then compiles the lane's whole loop over the chunk's
+        epochs into one kernel (`jaxmvd.backend.use_small_loop_kernels`), where each epoch's
+        own work (reset, keys, probe, the episode's first values) ran as some 100 thunks
+        beside the episode's kernel. A 3-dimensional observation (Pendulum's 15 x 15 x 16
+        tensors) keeps the library calls: a Pendulum lane alone ran 2.3x (SF) and 11x (MVD)
+        slower as one kernel. Measured: benchmarks/results/HISTORY.md."""
+        if (run_keys.shape[0] == groups and not self.inline_values and len(self.low) <= 2
                 and jax.default_backend() == "cpu"):
             alone = copy.copy(self)
             alone.inline_values = True
