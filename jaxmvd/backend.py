@@ -12,7 +12,8 @@
   as a sequence of thunks, one per fusion, dot or copy, each with a fixed dispatch cost; a loop
   whose body is small (a step of an episode) pays that cost many times a step. XLA compiles a
   while loop that accesses fewer bytes than its `xla_cpu_small_while_loop_byte_threshold`
-  (and holds no scatter, sort or library-called dot) into one native kernel instead; its default
+  (and holds no scatter, sort, library-called dot or YNN fusion, nested loops included) into one
+  native kernel instead (MountainCar's lanes: `FastAC.grouped_chunk`); its default
   threshold takes almost no loop. jaxmvd raises it to `small_loop_bytes()` (2^30, or
   $JAXMVD_SMALL_LOOP_BYTES; 0 keeps XLA's default) through XLA_FLAGS'
   --xla_backend_extra_options, which XLA reads when JAX's backend starts, so only while the

@@ -104,8 +104,9 @@ class FastAC(Runner):
         has ended (MountainCar: 31% of its lane-steps idle, `benchmarks/lane_use.py
         --vmapped`). On the CPU the episode's loop is one compiled kernel
         (`jaxmvd.backend.use_small_loop_kernels`) that steps a group's lanes one by one, so a
-        group of one lane loses little and ends each episode at its own end. Else (Pendulum,
-        and every GPU) the executor's groups. Measured: `benchmarks/lane_groups.py`."""
+        group of one lane loses little and ends each episode at its own end (and its whole
+        program can be one kernel: `grouped_chunk`). Else (Pendulum, and every GPU) the
+        executor's groups. Measured: `benchmarks/lane_groups.py`."""
         if not all(d.platform == "cpu" for d in devices):
             return None
         return 1 if self.terminates_early() else None
