@@ -130,12 +130,12 @@ class FastAC(Runner):
         beside the episode's kernel. A 3-dimensional observation (Pendulum's 15 x 15 x 16
         tensors) keeps the library calls: a Pendulum lane alone ran 2.3x (SF) and 11x (MVD)
         slower as one kernel. Measured: benchmarks/results/HISTORY.md."""
-        if (run_keys.shape[0] == groups and not self.inline_values and len(self.low) <= 2
-                and jax.default_backend() == "cpu"):
-            alone = copy.copy(self)
-            alone.inline_values = True
-            return alone.grouped_chunk(groups, cfg, lane_values, run_keys, carry, epoch_ids)
-        return super().grouped_chunk(groups, cfg, lane_values, run_keys, carry, epoch_ids)
+        runner = self
+        if run_keys.shape[0] == groups and len(self.low) <= 2 and jax.default_backend() == "cpu":
+            runner = copy.copy(self)
+            runner.inline_values = True
+        return super(FastAC, runner).grouped_chunk(groups, cfg, lane_values, run_keys, carry,
+                                                   epoch_ids)
 
     def branch_continuation(self, cfg, done, t):
         """The continuation of a branch's V(s'+-). From s_t (mvd_branch_state "current") it is
@@ -306,6 +306,11 @@ class FastAC(Runner):
         # end.state: the State the episode ended in (probe "mixed")
         return end.theta, end.eta, end.sigma, end.ret, end.state, end.steps
 
+    def _each_draw(self, draw, keys):
+        """draw(k) for each of the probe's keys: vmapped, or one after the other (`lax.map`)
+        in an inline lane (`grouped_chunk`: vmapped, their product goes to YNN)."""
+        return jax.lax.map(draw, keys) if self.inline_values else jax.vmap(draw)(keys)
+
     def probe(self, cfg, rbf, theta, eta, state, sigma, key, origin=None):
         """Variance (ddof=1) of grad_variance_samples estimates of dJ/dmu at `state`, nothing
         updated: mu and V(s) at `state`, Q(s, a) one env step from `origin` (default `state`;
@@ -319,9 +324,8 @@ class FastAC(Runner):
         q = self.q_hat(cfg, rbf, lambda gn: rbf.dot(eta, gn), origin, 0)
         n = cfg.grad_variance_samples
         keys = jax.random.split(key, n)
-        one = lambda k: est.gaussian_mean_grad(cfg.estimator, q, mu, sigma, k,  # noqa: E731
-                                               baseline=v)
-        draws = jax.lax.map(one, keys) if self.inline_values else jax.vmap(one)(keys)
+        draws = self._each_draw(lambda k: est.gaussian_mean_grad(
+            cfg.estimator, q, mu, sigma, k, baseline=v), keys)   # unbiased dJ/dmu estimates
         mean_var = jnp.var(draws * actor_scale(cfg, sigma), ddof=1)
         # the unbiased estimates' variance (differs from mean_var by c^2 when the MVD's signal
         # leaves c out), and their SNR |mean| / std (the same for the signal: a scale)
@@ -330,9 +334,8 @@ class FastAC(Runner):
         if not learns_sigma(cfg):
             return mean_var, None, extra
         keys = jax.random.split(jax.random.fold_in(key, n), n)
-        one = lambda k: est.gaussian_std_grad(cfg.estimator, q, mu, sigma, k,  # noqa: E731
-                                              baseline=v)
-        draws = jax.lax.map(one, keys) if self.inline_values else jax.vmap(one)(keys)
+        draws = self._each_draw(lambda k: est.gaussian_std_grad(
+            cfg.estimator, q, mu, sigma, k, baseline=v), keys)
         return mean_var, jnp.var(draws, ddof=1), extra
 
     def feature_count(self, cfg):
