@@ -1,6 +1,8 @@
 """a2c's rollout draws every random number of its steps, and its envs' resets, ahead of the
 step loop in one batch (`A2C.rollout_draws`): the rollout is the step loop over those draws
-(written out here, with episodes ending inside the rollout); a step's draws have
+(written out here, with episodes ending inside the rollout); the batch it writes into the
+buffers the epoch carries from one update to the next is the same whatever those buffers held
+before (`A2C.rollout`'s batch argument); a step's draws have
 the structure one env's step reads (`A2C.step_draws`), and no two steps or envs share a number;
 and the benchmark's gymnax wrapper for rejax (`benchmarks/a2c_peer.py`: `DoneEnv`,
 `peer_config`)."""
@@ -173,3 +175,41 @@ def test_peer_config_runs_the_settings_it_names():
     assert runner.length == 200 and runner.updates == 25
     assert cfg.epochs * runner.env_steps_per_epoch(cfg) == 2 * 3200   # agent steps per seed
     assert cfg.grad_variance_samples == 0 and not cfg.bootstrap_on_truncation
+
+
+def _filled(x, value):
+    return jnp.full(x.shape, value if jnp.issubdtype(x.dtype, jnp.floating) else 7, x.dtype)
+
+
+@pytest.mark.parametrize("estimator, env, changes", [
+    ("sf", "pendulum", {}),
+    ("mvd", "pendulum", dict(sigma_schedule="learn")),
+    ("mvd", "pendulum", dict(q_source="rollout", branch_horizon=2)),
+    ("pathwise", "pendulum", {}),
+    ("sf", "lqr-1d", dict(policy="linear", q_source="oracle")),
+])
+def test_the_rollout_overwrites_every_entry_of_the_buffers_it_is_given(estimator, env,
+                                                                         changes):
+    # the epoch hands each rollout the previous rollout's buffers: what they held (NaN here)
+    # must not reach the batch, under the lanes' vmap as in the epoch
+    episode = 3 if env == "pendulum" else None
+    cfg, runner = small(estimator, episode, env=env, **changes)
+    keys = jax.random.split(jax.random.key(0), 2)
+    carry = runner.initial_carry(cfg, jnp.log(jnp.full(2, 0.5)), keys)
+    nets = shared.nets(runner, cfg)
+    sigma = jnp.full((runner.action_dim,), 0.5)
+    zero = jnp.zeros((), jnp.float32)
+
+    def lane(k, c, old):
+        args = (cfg, nets, c.params.theta, c.params.eta, sigma, tuple(c.envs) + (zero, zero), k)
+        if old is None:
+            return runner.rollout(*args)[1], runner.empty_batch(*args[:-2], tuple(c.envs), k)
+        return runner.rollout(*args, jax.tree.map(lambda x: _filled(x, old), runner.empty_batch(
+            *args[:-2], tuple(c.envs), k)))[1], None
+
+    fresh, empty = jax.jit(jax.vmap(lambda k, c: lane(k, c, None)))(keys, carry)
+    chex.assert_trees_all_equal_shapes_and_dtypes(fresh, empty)
+    assert not any(np.isnan(np.asarray(x)).any() for x in jax.tree.leaves(fresh))
+    for value in (np.nan, -3.0):
+        reused, _ = jax.jit(jax.vmap(lambda k, c: lane(k, c, value)))(keys, carry)
+        chex.assert_trees_all_equal(reused, fresh)

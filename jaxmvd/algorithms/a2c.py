@@ -410,16 +410,25 @@ class A2C(shared.ParamsRunner):
             fresh = jax.tree.map(lambda x: x.reshape(lead + x.shape[1:]), fresh)
         return draws, fresh
 
-    def rollout(self, cfg, nets, theta, eta, sigma, carry, key):
-        """T steps of the E envs; an env that ends its episode is reset at once."""
+    def rollout(self, cfg, nets, theta, eta, sigma, carry, key, batch=None):
+        """T steps of the E envs; an env that ends its episode is reset at once. Step t's outputs
+        are written at index t of `batch` (leaves (T, E, ...)): the buffers of the previous
+        rollout, which the epoch's loop over updates carries (every index is written again, so
+        nothing of the previous rollout is left), or new ones where batch is None. (Carried,
+        the buffers are neither zero-filled nor laid out anew for each rollout: 0.96 the time of
+        benchmarks/a2c_peer.py's SF runs, the same runs bit for bit;
+        benchmarks/results/HISTORY.md.)"""
         draws, fresh = self.rollout_draws(cfg, key)
         per_step = self.resets_per_step(cfg)
+        step = jax.vmap(lambda s, te, d: self.drawn_step(cfg, nets, theta, eta, sigma, s, te, d))
+        if batch is None:
+            batch = self.empty_batch(cfg, nets, theta, eta, sigma, carry, key)
 
         def one(c, x):
-            states, t_env, ep_ret, ended_sum, ended_count = c
+            (states, t_env, ep_ret, ended_sum, ended_count), batch = c
+            t, x = x
             draws, fresh_t = x if per_step else (x, fresh)
-            nxt, out = jax.vmap(lambda s, te, d: self.drawn_step(cfg, nets, theta, eta, sigma,
-                                                                 s, te, d))(states, t_env, draws)
+            nxt, out = step(states, t_env, draws)
             end = jnp.maximum(out["done"], out["trunc"])
             ep_ret = ep_ret + out["reward"]
             ended_sum = ended_sum + jnp.sum(end * ep_ret)
@@ -428,8 +437,22 @@ class A2C(shared.ParamsRunner):
                 jnp.reshape(end, end.shape + (1,) * (f.ndim - 1)) > 0, f, n), fresh_t, nxt)
             t_env = jnp.where(end > 0, 0, t_env + 1)
             ep_ret = jnp.where(end > 0, 0.0, ep_ret)
-            return (states, t_env, ep_ret, ended_sum, ended_count), out
-        return jax.lax.scan(one, carry, (draws, fresh) if per_step else draws)
+            batch = jax.tree.map(lambda b, o: b.at[t].set(o), batch, out)
+            return ((states, t_env, ep_ret, ended_sum, ended_count), batch), None
+        steps = jnp.arange(cfg.rollout_length)
+        (carry, batch), _ = jax.lax.scan(one, (carry, batch),
+                                         (steps, (draws, fresh) if per_step else draws))
+        return carry, batch
+
+    def empty_batch(self, cfg, nets, theta, eta, sigma, carry, key):
+        """Zeros in the shapes of a rollout's batch (leaves (T, E, ...)), the buffers its steps
+        write into (`rollout`'s arguments)."""
+        def first_step(key):
+            draws = jax.tree.map(lambda x: x[0], self.rollout_draws(cfg, key)[0])
+            return jax.vmap(lambda s, te, d: self.drawn_step(cfg, nets, theta, eta, sigma, s, te,
+                                                             d))(carry[0], carry[1], draws)[1]
+        return jax.tree.map(lambda s: jnp.zeros((cfg.rollout_length,) + s.shape, s.dtype),
+                            jax.eval_shape(first_step, key))
 
     # --- the update ---------------------------------------------------------------------------
     def update(self, cfg, nets, txs, params: Params, sigma, batch):
@@ -537,22 +560,24 @@ class A2C(shared.ParamsRunner):
             var, sigma_var, extra = jax.tree.map(lambda x: jnp.mean(x, axis=0), probe)
 
         def one_update(c, u):
-            params, envs, first_direction = c
+            params, envs, first_direction, batch = c
             sigma = sigma_of(params.log_sigma)
             (states, t_env, ep_ret, ended_sum, ended_count), batch = self.rollout(
                 cfg, nets, params.theta, params.eta, sigma, tuple(envs) + (zero, zero),
-                jax.random.fold_in(k_updates, u))
+                jax.random.fold_in(k_updates, u), batch)
             params, direction = self.update(cfg, nets, txs, params, sigma, batch)
             if first_direction is not None:
                 first_direction = jax.tree.map(lambda f, d: jnp.where(u == 0, d, f),
                                                first_direction, direction)
-            return (params, Envs(states, t_env, ep_ret), first_direction), (ended_sum,
-                                                                            ended_count)
+            return (params, Envs(states, t_env, ep_ret), first_direction, batch), (ended_sum,
+                                                                                   ended_count)
 
         zero = jnp.zeros((), jnp.float32)
         first = jax.tree.map(jnp.zeros_like, theta) if self.truth else None
-        (params, envs, first), (ended_sum, ended_count) = jax.lax.scan(
-            one_update, (start, carry.envs, first), jnp.arange(self.updates))
+        # the rollouts' buffers, carried from one update to the next (`rollout`)
+        batch = self.empty_batch(cfg, nets, theta, eta, sigma, tuple(carry.envs), k_updates)
+        (params, envs, first, _), (ended_sum, ended_count) = jax.lax.scan(
+            one_update, (start, carry.envs, first, batch), jnp.arange(self.updates))
         ret = jnp.sum(ended_sum) / jnp.maximum(jnp.sum(ended_count), 1.0)
         theta, eta, log_sigma = params.theta, params.eta, params.log_sigma
         eval_ret, _ = shared.evaluate(self, nets[0].apply, theta, k_eval)
