@@ -410,17 +410,19 @@ class A2C(shared.ParamsRunner):
             fresh = jax.tree.map(lambda x: x.reshape(lead + x.shape[1:]), fresh)
         return draws, fresh
 
+    def envs_step(self, cfg, nets, theta, eta, sigma):
+        """The E envs' `drawn_step`, vmapped: (States, t_env, draws) -> (States, outputs)."""
+        return jax.vmap(lambda s, te, d: self.drawn_step(cfg, nets, theta, eta, sigma, s, te, d))
+
     def rollout(self, cfg, nets, theta, eta, sigma, carry, key, batch=None):
         """T steps of the E envs; an env that ends its episode is reset at once. Step t's outputs
-        are written at index t of `batch` (leaves (T, E, ...)): the buffers of the previous
-        rollout, which the epoch's loop over updates carries (every index is written again, so
-        nothing of the previous rollout is left), or new ones where batch is None. (Carried,
-        the buffers are neither zero-filled nor laid out anew for each rollout: 0.96 the time of
-        benchmarks/a2c_peer.py's SF runs, the same runs bit for bit;
-        benchmarks/results/HISTORY.md.)"""
+        go to index t of `batch` (leaves (T, E, ...)): the previous rollout's buffers, carried by
+        the epoch's loop over updates (every index is written again), or new ones where None
+        (`empty_batch`). Carried, they are not zero-filled anew for each rollout: 0.96 the time
+        of a2c_peer.py's SF runs, bit for bit the same (benchmarks/results/HISTORY.md)."""
         draws, fresh = self.rollout_draws(cfg, key)
         per_step = self.resets_per_step(cfg)
-        step = jax.vmap(lambda s, te, d: self.drawn_step(cfg, nets, theta, eta, sigma, s, te, d))
+        step = self.envs_step(cfg, nets, theta, eta, sigma)
         if batch is None:
             batch = self.empty_batch(cfg, nets, theta, eta, sigma, carry, key)
 
@@ -439,18 +441,15 @@ class A2C(shared.ParamsRunner):
             ep_ret = jnp.where(end > 0, 0.0, ep_ret)
             batch = jax.tree.map(lambda b, o: b.at[t].set(o), batch, out)
             return ((states, t_env, ep_ret, ended_sum, ended_count), batch), None
-        steps = jnp.arange(cfg.rollout_length)
-        (carry, batch), _ = jax.lax.scan(one, (carry, batch),
-                                         (steps, (draws, fresh) if per_step else draws))
+        xs = (draws, fresh) if per_step else draws
+        (carry, batch), _ = jax.lax.scan(one, (carry, batch), (jnp.arange(cfg.rollout_length), xs))
         return carry, batch
 
     def empty_batch(self, cfg, nets, theta, eta, sigma, carry, key):
-        """Zeros in the shapes of a rollout's batch (leaves (T, E, ...)), the buffers its steps
-        write into (`rollout`'s arguments)."""
+        """Zeros in the shapes of a rollout's batch (leaves (T, E, ...)), `rollout`'s buffers."""
         def first_step(key):
             draws = jax.tree.map(lambda x: x[0], self.rollout_draws(cfg, key)[0])
-            return jax.vmap(lambda s, te, d: self.drawn_step(cfg, nets, theta, eta, sigma, s, te,
-                                                             d))(carry[0], carry[1], draws)[1]
+            return self.envs_step(cfg, nets, theta, eta, sigma)(carry[0], carry[1], draws)[1]
         return jax.tree.map(lambda s: jnp.zeros((cfg.rollout_length,) + s.shape, s.dtype),
                             jax.eval_shape(first_step, key))
 
@@ -574,7 +573,6 @@ class A2C(shared.ParamsRunner):
 
         zero = jnp.zeros((), jnp.float32)
         first = jax.tree.map(jnp.zeros_like, theta) if self.truth else None
-        # the rollouts' buffers, carried from one update to the next (`rollout`)
         batch = self.empty_batch(cfg, nets, theta, eta, sigma, tuple(carry.envs), k_updates)
         (params, envs, first, _), (ended_sum, ended_count) = jax.lax.scan(
             one_update, (start, carry.envs, first, batch), jnp.arange(self.updates))
