@@ -205,11 +205,11 @@ def test_the_rollout_overwrites_every_entry_of_the_buffers_it_is_given(estimator
         if old is None:
             return runner.rollout(*args)[1], runner.empty_batch(*args[:-2], tuple(c.envs), k)
         return runner.rollout(*args, jax.tree.map(lambda x: _filled(x, old), runner.empty_batch(
-            *args[:-2], tuple(c.envs), k)))[1], None
+            *args[:-2], tuple(c.envs), k)))[1]
 
     fresh, empty = jax.jit(jax.vmap(lambda k, c: lane(k, c, None)))(keys, carry)
     chex.assert_trees_all_equal_shapes_and_dtypes(fresh, empty)
     assert not any(np.isnan(np.asarray(x)).any() for x in jax.tree.leaves(fresh))
+    reuse = jax.jit(jax.vmap(lane, in_axes=(0, 0, None)))
     for value in (np.nan, -3.0):
-        reused, _ = jax.jit(jax.vmap(lambda k, c: lane(k, c, value)))(keys, carry)
-        chex.assert_trees_all_equal(reused, fresh)
+        chex.assert_trees_all_equal(reuse(keys, carry, jnp.float32(value)), fresh)
