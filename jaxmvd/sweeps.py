@@ -405,7 +405,7 @@ def sweep(cfg: Config, key, *, chunk_epochs: Optional[int] = None,
                 point_cfg = base.replace(**leaf)
                 results[tuple(_index_of(axes, {**fixed, **leaf}))] = make_result(
                     point_cfg, {k: v[lanes_p] for k, v in outs.items()}, theta[lanes_p],
-                    eta[lanes_p], share, runner, env)
+                    eta[lanes_p], share, runner)
     timings.update(wall_seconds=time.perf_counter() - t_start, computations=total)
     return assemble(cfg, axes, grid, results, timings)
 

@@ -38,7 +38,7 @@ import envs
 from jaxmvd import algorithms, backend, distributed
 from jaxmvd.config import MAX_WEIGHT_BYTES, Config
 from jaxmvd.result import Result
-from jaxmvd.spec import bare_env, env_spec
+from jaxmvd.spec import env_spec
 
 
 def check(cfg: Config, env=None, max_weight_bytes: int = MAX_WEIGHT_BYTES):
@@ -314,8 +314,7 @@ def execute(cfg: Config, keys, env, runner, *, lane_values=None, devices=None,
     return outs, theta[:n], eta[:n], timings
 
 
-def make_result(cfg: Config, outs: dict, theta, eta, timings: dict, runner,
-                 env) -> Result:
+def make_result(cfg: Config, outs: dict, theta, eta, timings: dict, runner) -> Result:
     """The Result of cfg's runs from the executor's outputs for them (lanes in run order)."""
     s, r = cfg.num_seeds, cfg.num_repeats
     outs = dict(outs)
@@ -325,7 +324,6 @@ def make_result(cfg: Config, outs: dict, theta, eta, timings: dict, runner,
                          f"outputs are Result array fields ({', '.join(Result.array_fields())})"
                          " and 'finite'")
     bad = ~outs.pop("finite")
-    base = bare_env(env)
     low, high = (None if x is None else x.tolist() for x in (runner.low, runner.high))
     per_epoch = runner.env_steps_per_epoch(cfg)
     if per_epoch is not None:  # the same for every run (a2c: E T (1 + K H) per update)
@@ -340,7 +338,7 @@ def make_result(cfg: Config, outs: dict, theta, eta, timings: dict, runner,
         critic_weights=np.asarray(eta).reshape(s, r, -1),
         diverged_epoch=np.where(bad.any(axis=1), bad.argmax(axis=1), -1).reshape(s, r),
         timings=dict(timings),
-        env_info=dict(name=type(base).__name__, episode_length=runner.length,
+        env_info=dict(name=type(runner.base).__name__, episode_length=runner.length,
                       observation_low=low, observation_high=high,
                       num_features=runner.feature_count(cfg)),
     )
@@ -387,7 +385,7 @@ def train(cfg: Config, key, *, env=None, chunk_epochs: Optional[int] = None,
     keys = run_keys(key, cfg.num_seeds, cfg.num_repeats)
     outs, theta, eta, timings = execute(cfg, keys, env, runner, devices=devices,
                                          chunk=chunk_epochs, callback=callback)
-    return make_result(cfg, outs, theta, eta, timings, runner, env)
+    return make_result(cfg, outs, theta, eta, timings, runner)
 
 
 __all__ = ["train", "check", "run_keys", "clear_compile_cache", "execute", "make_result",

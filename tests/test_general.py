@@ -31,7 +31,7 @@ def train_general(cfg, key, env=None):
     runner = GeneralAC(cfg, env, env_spec(env, cfg))
     keys = run_keys(key, cfg.num_seeds, cfg.num_repeats)
     outs, theta, eta, timings = execute(cfg, keys, env, runner)
-    return make_result(cfg, outs, theta, eta, timings, runner, env)
+    return make_result(cfg, outs, theta, eta, timings, runner)
 
 
 # (MVD with the std schedule on MountainCar, MVD on Pendulum with a learned sigma and clipping:
