@@ -202,10 +202,10 @@ def test_the_rollout_overwrites_every_entry_of_the_buffers_it_is_given(estimator
 
     def lane(k, c, old):
         args = (cfg, nets, c.params.theta, c.params.eta, sigma, tuple(c.envs) + (zero, zero), k)
+        empty = runner.empty_batch(*args[:-2], c.envs.states, c.envs.t_env, k)
         if old is None:
-            return runner.rollout(*args)[1], runner.empty_batch(*args[:-2], tuple(c.envs), k)
-        return runner.rollout(*args, jax.tree.map(lambda x: _filled(x, old), runner.empty_batch(
-            *args[:-2], tuple(c.envs), k)))[1]
+            return runner.rollout(*args)[1], empty
+        return runner.rollout(*args, jax.tree.map(lambda x: _filled(x, old), empty))[1]
 
     fresh, empty = jax.jit(jax.vmap(lambda k, c: lane(k, c, None)))(keys, carry)
     chex.assert_trees_all_equal_shapes_and_dtypes(fresh, empty)

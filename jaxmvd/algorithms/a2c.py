@@ -424,7 +424,7 @@ class A2C(shared.ParamsRunner):
         per_step = self.resets_per_step(cfg)
         step = self.envs_step(cfg, nets, theta, eta, sigma)
         if batch is None:
-            batch = self.empty_batch(cfg, nets, theta, eta, sigma, carry, key)
+            batch = self.empty_batch(cfg, nets, theta, eta, sigma, carry[0], carry[1], key)
 
         def one(c, x):
             (states, t_env, ep_ret, ended_sum, ended_count), batch = c
@@ -445,11 +445,11 @@ class A2C(shared.ParamsRunner):
         (carry, batch), _ = jax.lax.scan(one, (carry, batch), (jnp.arange(cfg.rollout_length), xs))
         return carry, batch
 
-    def empty_batch(self, cfg, nets, theta, eta, sigma, carry, key):
-        """Zeros in the shapes of a rollout's batch (leaves (T, E, ...)), `rollout`'s buffers."""
+    def empty_batch(self, cfg, nets, theta, eta, sigma, states, t_env, key):
+        """Zeros in the shapes of a rollout's batch (leaves (T, E, ...)): `rollout`'s buffers."""
         def first_step(key):
             draws = jax.tree.map(lambda x: x[0], self.rollout_draws(cfg, key)[0])
-            return self.envs_step(cfg, nets, theta, eta, sigma)(carry[0], carry[1], draws)[1]
+            return self.envs_step(cfg, nets, theta, eta, sigma)(states, t_env, draws)[1]
         return jax.tree.map(lambda s: jnp.zeros((cfg.rollout_length,) + s.shape, s.dtype),
                             jax.eval_shape(first_step, key))
 
@@ -573,7 +573,8 @@ class A2C(shared.ParamsRunner):
 
         zero = jnp.zeros((), jnp.float32)
         first = jax.tree.map(jnp.zeros_like, theta) if self.truth else None
-        batch = self.empty_batch(cfg, nets, theta, eta, sigma, tuple(carry.envs), k_updates)
+        envs0 = carry.envs
+        batch = self.empty_batch(cfg, nets, theta, eta, sigma, envs0.states, envs0.t_env, k_updates)
         (params, envs, first, _), (ended_sum, ended_count) = jax.lax.scan(
             one_update, (start, carry.envs, first, batch), jnp.arange(self.updates))
         ret = jnp.sum(ended_sum) / jnp.maximum(jnp.sum(ended_count), 1.0)
